@@ -1,0 +1,1 @@
+"""Subcommands of ``parallax``: one module each, each with ``register(subparsers)``."""

@@ -1,0 +1,343 @@
+"""The layered, fixed-baseline formation model.
+
+Layers q = 0..Q are planes normal to the layer axis n at signed offsets h_q from the
+target T (``offset_m``: (p − T)·n for any point p of the plane). Inside a layer the
+UAVs form a chain of optimal observation units: they sit on one ring about the axis
+through T, radius ρ_q, adjacent UAVs a chord l apart, i.e. at angles φ_q + kΔ_q with
+
+    Δ_q = 2 arcsin(l / (2 ρ_q)),        k = 0 .. n_q − 1.
+
+The decision vector is x = (ρ_0, φ_0, ρ_1, φ_1, …) (2(Q+1) entries). The feasible set X
+is the box ρ_lo,q ≤ ρ_q ≤ ρ_hi,q with angles wrapped to [−π, π]:
+
+    ρ_lo,q = max( l / (2 sin(π / n_q))  (non-overlap, n_q ≥ 2; l/2 for n_q = 1),
+                  sqrt(max(0, s² − h_q²)) (stand-off distance s from the target) )
+
+Its Euclidean projection is exact: clip each radius, wrap each angle.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment, minimize_scalar
+
+from planner.errors import GeometryError
+
+
+@dataclass(frozen=True)
+class Layer:
+    """One altitude layer: its axial offset from the target, its UAVs and its radius bounds."""
+
+    index: int
+    offset_m: float
+    uav_ids: tuple[int, ...]
+    rho_lo_m: float
+    rho_hi_m: float
+
+    @property
+    def size(self) -> int:
+        return len(self.uav_ids)
+
+
+@dataclass(frozen=True)
+class Formation:
+    """A planning problem's geometry: target, layer basis columns ``(e1, e2, n)``, l, layers."""
+
+    target_enu_m: np.ndarray
+    basis: np.ndarray
+    baseline_m: float
+    layers: tuple[Layer, ...]
+
+    @property
+    def dim(self) -> int:
+        """Length of the decision vector x."""
+        return 2 * len(self.layers)
+
+    @property
+    def uav_ids(self) -> tuple[int, ...]:
+        """UAV ids in slot order: layer by layer, in each layer in the order of ``uav_ids``."""
+        return tuple(i for layer in self.layers for i in layer.uav_ids)
+
+    def constraint_set(self) -> ConstraintSet:
+        return ConstraintSet(
+            np.array([layer.rho_lo_m for layer in self.layers]),
+            np.array([layer.rho_hi_m for layer in self.layers]),
+        )
+
+
+# --- layers -------------------------------------------------------------------------
+
+
+def check_layer_offsets(offsets_m: np.ndarray, safe_separation_m: float) -> None:
+    """Raise :class:`GeometryError` if two layers are closer than ΔH along the axis."""
+    off = np.asarray(offsets_m, float)
+    order = np.argsort(off)
+    for a, b in itertools.pairwise(order):
+        gap = off[b] - off[a]
+        if gap < safe_separation_m * (1.0 - 1e-12):
+            raise GeometryError(
+                f"layers {a} and {b} are {gap:.3f} m apart, less than the safe separation "
+                f"ΔH = {safe_separation_m:.3f} m"
+            )
+
+
+def nonoverlap_bound(n: int, baseline_m: float) -> float:
+    """Smallest ring radius holding ``n`` UAVs a chord l apart: l / (2 sin(π/n)); l/2 for n = 1."""
+    if n < 1:
+        raise GeometryError("a layer needs at least one UAV")
+    if n <= 2:
+        return baseline_m / 2.0
+    return baseline_m / (2.0 * math.sin(math.pi / n))
+
+
+def standoff_bound(offset_m: float, standoff_m: float) -> float:
+    """Smallest ring radius keeping slant range ≥ standoff: sqrt(max(0, s² − h²))."""
+    return math.sqrt(max(0.0, standoff_m**2 - offset_m**2))
+
+
+def axial_offsets(
+    positions_enu: np.ndarray, target_enu: np.ndarray, basis: np.ndarray
+) -> np.ndarray:
+    """Signed axial offsets (p − T)·n of positions ``(N, 3)``."""
+    return (np.atleast_2d(positions_enu) - np.asarray(target_enu, float)) @ basis[:, 2]
+
+
+def assign_layers(
+    positions_enu: np.ndarray,
+    target_enu: np.ndarray,
+    basis: np.ndarray,
+    layer_offsets_m: np.ndarray,
+    capacities: list[int],
+    fixed: dict[int, int] | None = None,
+) -> np.ndarray:
+    """Layer index for each UAV: exact minimum total climb |h(p_i) − h_q| under capacities.
+
+    ``fixed`` maps UAV row → layer for UAVs whose layer is imposed. Solved as an assignment
+    problem (scipy's ``linear_sum_assignment``) over one column per free place in a layer.
+    """
+    fixed = dict(fixed or {})
+    pos = np.atleast_2d(positions_enu)
+    remaining = list(capacities)
+    for q in fixed.values():
+        remaining[q] -= 1
+        if remaining[q] < 0:
+            raise GeometryError(f"layer {q} is given more UAVs than its count {capacities[q]}")
+    free_rows = [r for r in range(len(pos)) if r not in fixed]
+    columns = [q for q, c in enumerate(remaining) for _ in range(c)]
+    if len(columns) != len(free_rows):
+        raise GeometryError(
+            f"layer counts hold {sum(capacities)} UAVs but the formation has {len(pos)}"
+        )
+    result = np.full(len(pos), -1, dtype=int)
+    for row, q in fixed.items():
+        result[row] = q
+    if free_rows:
+        h = axial_offsets(pos[free_rows], target_enu, basis)
+        cost = np.abs(h[:, None] - np.asarray(layer_offsets_m, float)[columns][None, :])
+        rows, cols = linear_sum_assignment(cost)
+        for r, c in zip(rows, cols, strict=True):
+            result[free_rows[r]] = columns[c]
+    return result
+
+
+# --- optimal neighbour ----------------------------------------------------------------
+
+
+def optimal_neighbours(
+    sensor_enu: np.ndarray, target_enu: np.ndarray, baseline_m: float, basis: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The two optimal neighbours {S_j, S'_j} of S_i (paper §3).
+
+    In S_i's observation-plane frame (X2 toward T's projection, Z2 = n) the target's
+    projection is at (ρ_i, 0); S_j lies in the layer plane with |S_j| = l and
+    |S_j − T| = |S_i − T|, hence x_j = l² / (2 ρ_i), y_j = ±sqrt(l² − x_j²), z_j = 0.
+    The two points are returned in ENU (y_j > 0 first). Raises :class:`GeometryError` when
+    l > 2ρ_i (no such point).
+    """
+    s = np.asarray(sensor_enu, float)
+    t = np.asarray(target_enu, float)
+    d = basis.T @ (t - s)
+    rho = float(np.hypot(d[0], d[1]))
+    if baseline_m > 2.0 * rho:
+        raise GeometryError(
+            f"no optimal neighbour: baseline {baseline_m:.3f} m exceeds twice the sensor's "
+            f"distance from the target axis (2ρ = {2 * rho:.3f} m)"
+        )
+    azimuth = math.atan2(d[1], d[0])
+    x_j = baseline_m**2 / (2.0 * rho)
+    y_j = math.sqrt(max(0.0, baseline_m**2 - x_j**2))
+    frame = basis @ np.array(
+        [
+            [math.cos(azimuth), -math.sin(azimuth), 0.0],
+            [math.sin(azimuth), math.cos(azimuth), 0.0],
+            [0.0, 0.0, 1.0],
+        ]
+    )
+    return s + frame @ np.array([x_j, y_j, 0.0]), s + frame @ np.array([x_j, -y_j, 0.0])
+
+
+# --- rings and slots -------------------------------------------------------------------
+
+
+def ring_step(rho_m: float, baseline_m: float) -> float:
+    """Angular step Δ = 2 arcsin(l / (2ρ)) between adjacent UAVs on a ring of radius ρ."""
+    ratio = baseline_m / (2.0 * rho_m)
+    if not 0.0 < ratio <= 1.0 + 1e-12:
+        raise GeometryError(f"ring radius {rho_m:.3f} m is below l/2 = {baseline_m / 2:.3f} m")
+    return 2.0 * math.asin(min(1.0, ratio))
+
+
+def layer_slots(formation: Formation, q: int, rho_m: float, phi_rad: float) -> np.ndarray:
+    """Slots ``(n_q, 3)`` of layer q: T + h_q n + ρ (cos a_k e1 + sin a_k e2), a_k = φ + kΔ."""
+    layer = formation.layers[q]
+    step = ring_step(rho_m, formation.baseline_m) if layer.size > 1 else 0.0
+    a = phi_rad + step * np.arange(layer.size)
+    e1, e2, n = formation.basis.T
+    centre = formation.target_enu_m + layer.offset_m * n
+    return centre + rho_m * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2)
+
+
+def slot_positions(x: np.ndarray, formation: Formation) -> np.ndarray:
+    """All slot positions ``(N, 3)`` for decision vector x, layer by layer (see ``uav_ids``)."""
+    x = np.asarray(x, float)
+    return np.vstack(
+        [layer_slots(formation, q, x[2 * q], x[2 * q + 1]) for q in range(len(formation.layers))]
+    )
+
+
+def unit_pairs(formation: Formation) -> list[tuple[int, int]]:
+    """Row pairs (into :func:`slot_positions`) of the in-layer units (adjacent slots)."""
+    pairs: list[tuple[int, int]] = []
+    start = 0
+    for layer in formation.layers:
+        pairs.extend((start + k, start + k + 1) for k in range(layer.size - 1))
+        start += layer.size
+    return pairs
+
+
+# --- constraint set -----------------------------------------------------------------------
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray:
+    """Wrap angles to [−π, π] with IEEE remainder (exact, so wrapping twice changes nothing)."""
+    return np.vectorize(lambda v: math.remainder(v, 2.0 * math.pi), otypes=[float])(a)
+
+
+@dataclass(frozen=True)
+class ConstraintSet:
+    """X: ρ_q ∈ [rho_lo[q], rho_hi[q]], φ_q wrapped; exact Euclidean projection."""
+
+    rho_lo: np.ndarray
+    rho_hi: np.ndarray
+
+    def project(self, x: np.ndarray) -> np.ndarray:
+        """Ω_X(x): clip the radii to their bounds, wrap the rotations to [−π, π]."""
+        x = np.asarray(x, float)
+        out = np.empty_like(x)
+        out[0::2] = np.clip(x[0::2], self.rho_lo, self.rho_hi)
+        out[1::2] = wrap_angle(x[1::2])
+        return out
+
+    def contains(self, x: np.ndarray) -> bool:
+        x = np.asarray(x, float)
+        rho, phi = x[0::2], x[1::2]
+        return bool(
+            np.all(rho >= self.rho_lo)
+            and np.all(rho <= self.rho_hi)
+            and np.all(np.abs(phi) <= math.pi)
+        )
+
+
+# --- separation and slot assignment ----------------------------------------------------------
+
+
+def min_separation(positions_enu: np.ndarray) -> tuple[float, int, int]:
+    """Smallest pairwise distance and the rows of that pair."""
+    p = np.atleast_2d(positions_enu)
+    if len(p) < 2:
+        return math.inf, 0, 0
+    diff = p[:, None, :] - p[None, :, :]
+    dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+    np.fill_diagonal(dist, np.inf)
+    i, j = np.unravel_index(int(np.argmin(dist)), dist.shape)
+    return float(dist[i, j]), int(min(i, j)), int(max(i, j))
+
+
+def check_separation(positions_enu: np.ndarray, ids: tuple[int, ...], min_sep_m: float) -> None:
+    """Raise :class:`GeometryError` naming the pair if two UAVs are closer than ``min_sep_m``."""
+    d, i, j = min_separation(positions_enu)
+    if d < min_sep_m:
+        raise GeometryError(
+            f"UAVs {ids[i]} and {ids[j]} would be {d:.3f} m apart, below the minimum "
+            f"separation {min_sep_m:.3f} m"
+        )
+
+
+def assign_slots(slots_enu: np.ndarray, current_enu: np.ndarray) -> tuple[np.ndarray, float]:
+    """Exact minimum-transit assignment: ``perm[i]`` is the slot of UAV i; returns (perm, total m).
+
+    Minimises Σ_i |slot_perm[i] − p_i| (scipy's ``linear_sum_assignment``).
+    """
+    s = np.atleast_2d(slots_enu)
+    c = np.atleast_2d(current_enu)
+    cost = np.linalg.norm(c[:, None, :] - s[None, :, :], axis=2)
+    rows, cols = linear_sum_assignment(cost)
+    perm = np.empty(len(c), dtype=int)
+    perm[rows] = cols
+    return perm, float(cost[rows, cols].sum())
+
+
+def min_transit_rotation(
+    formation: Formation, q: int, rho_m: float, current_enu: np.ndarray, *, grid: int = 720
+) -> float:
+    """Rotation φ_q of layer q minimising the minimum-transit assignment of its UAVs.
+
+    The cost is piecewise smooth in φ: a grid of ``grid`` angles, then a bounded
+    refinement around the best one. ``current_enu`` are the layer's UAV positions ``(n_q, 3)``.
+    """
+
+    def cost(phi: float) -> float:
+        return assign_slots(layer_slots(formation, q, rho_m, phi), current_enu)[1]
+
+    angles = np.linspace(-math.pi, math.pi, grid, endpoint=False)
+    costs = np.array([cost(a) for a in angles])
+    best = float(angles[int(np.argmin(costs))])
+    width = 2.0 * math.pi / grid
+    res = minimize_scalar(
+        cost, bounds=(best - width, best + width), method="bounded", options={"xatol": 1e-10}
+    )
+    phi = float(res.x) if res.fun <= costs.min() else best
+    return float(wrap_angle(phi))
+
+
+def order_slots_for_uavs(
+    formation: Formation, x: np.ndarray, current_by_id: dict[int, np.ndarray]
+) -> dict[int, np.ndarray]:
+    """Position of each UAV id for x: slots of each layer given by minimum-transit assignment."""
+    out: dict[int, np.ndarray] = {}
+    for q, layer in enumerate(formation.layers):
+        slots = layer_slots(formation, q, x[2 * q], x[2 * q + 1])
+        current = np.array([current_by_id[i] for i in layer.uav_ids])
+        perm, _ = assign_slots(slots, current)
+        for k, uid in enumerate(layer.uav_ids):
+            out[uid] = slots[perm[k]]
+    return out
+
+
+def paper_optimum(formation: Formation, current_by_id: dict[int, np.ndarray]) -> np.ndarray:
+    """Closed-form optimum of the ``paper`` objective: every ring at ρ_lo,q.
+
+    The paper objective does not fix the rotations; each is set to the minimum-transit
+    rotation of the layer's UAVs from their current positions.
+    """
+    x = np.empty(formation.dim)
+    for q, layer in enumerate(formation.layers):
+        rho = layer.rho_lo_m
+        current = np.array([current_by_id[i] for i in layer.uav_ids])
+        x[2 * q] = rho
+        x[2 * q + 1] = min_transit_rotation(formation, q, rho, current)
+    return x
