@@ -1,0 +1,279 @@
+"""The transport interface a planner node uses, and its shared implementation.
+
+A :class:`Bus` is one node's membership in the mesh of one mission::
+
+    with ZenohBus(cfg, zenoh_config(connect=[...])) as bus:   # or MemoryNetwork().attach(cfg)
+        bus.wait_for_peers(cfg.members - {cfg.node_id}, timeout=10.0)
+        bus.publish("state", k, {"x": x})
+        for env in bus.receive(timeout=0.2):    # validated Envelopes from the others
+            ...
+        bus.rejections()                         # {"garbage": 0, "forged": 2, ...}
+
+Sending is synchronous and cheap (it hands bytes to the transport). Receiving drains a
+bounded :class:`~links.mesh.inbox.Inbox` (drop-oldest ring) filled by the transport's
+threads; :meth:`Bus.areceive` is the asyncio form. Members are seen through liveliness
+(Zenoh liveliness tokens, or attachment to a :class:`~links.mesh.memory.MemoryNetwork`).
+
+Errors: see :mod:`links.mesh.errors` (base :class:`~links.mesh.errors.MeshError`).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from types import TracebackType
+from typing import Any, Self
+
+from links.mesh.errors import MeshClosedError, MeshConfigError, MeshTimeoutError, Reason, WireError
+from links.mesh.inbox import Inbox, InboxStats
+from links.mesh.keys import PUBLISHED_KINDS, MissionKeys, validate_mission, validate_node_id
+from links.mesh.linkmodel import LinkModel
+from links.mesh.wire import Envelope, SeqCounter, WireSpec, seal
+
+
+@dataclass(frozen=True, slots=True)
+class MeshConfig:
+    """One node's view of the mesh.
+
+    Attributes:
+        mission: mission id (see :mod:`links.mesh.keys`).
+        node_id: this node's id.
+        members: ids of the formation; only they may send.
+        dim: length of ``body.x`` in state/commit messages; None accepts any.
+        key: pre-shared mission key (≥ 16 bytes); enables tags and replay rejection.
+        link_model: applied on receipt; None means every link is up.
+        inbox_capacity: size of the drop-oldest receive ring.
+        observer: join without taking part (a ground station): ``node_id`` need not be a
+            member and :meth:`Bus.publish` is refused.
+    """
+
+    mission: str
+    node_id: int
+    members: frozenset[int]
+    dim: int | None = None
+    key: bytes | None = field(default=None, repr=False)
+    link_model: LinkModel | None = None
+    inbox_capacity: int = 1024
+    observer: bool = False
+
+    def __post_init__(self) -> None:
+        validate_mission(self.mission)
+        validate_node_id(self.node_id)
+        members = frozenset(self.members)
+        for m in members:
+            validate_node_id(m, "members")
+        object.__setattr__(self, "members", members)
+        if not members:
+            raise MeshConfigError("members", "must not be empty")
+        if not self.observer and self.node_id not in members:
+            raise MeshConfigError("node_id", f"{self.node_id} is not in members")
+        if self.dim is not None and (type(self.dim) is not int or self.dim < 1):
+            raise MeshConfigError("dim", f"must be a positive int, got {self.dim!r}")
+        if self.key is not None and (not isinstance(self.key, bytes) or len(self.key) < 16):
+            raise MeshConfigError("key", "must be at least 16 bytes")
+        if self.inbox_capacity < 1:
+            raise MeshConfigError("inbox_capacity", "must be >= 1")
+
+    @property
+    def spec(self) -> WireSpec:
+        return WireSpec(self.mission, self.members, self.dim, self.key)
+
+    @property
+    def peers(self) -> frozenset[int]:
+        """The members other than this node."""
+        return self.members - {self.node_id}
+
+
+@dataclass(frozen=True, slots=True)
+class BusStats:
+    """Traffic of one bus since it opened."""
+
+    messages_sent: int
+    bytes_sent: int
+    inbox: InboxStats
+
+
+class Bus(ABC):
+    """One node's connection to the mission mesh. Subclasses implement the transport."""
+
+    def __init__(self, config: MeshConfig) -> None:
+        self.config = config
+        self.keys = MissionKeys(config.mission)
+        self.inbox = Inbox(
+            config.spec,
+            config.node_id,
+            link_model=config.link_model,
+            capacity=config.inbox_capacity,
+        )
+        self._seq = SeqCounter()
+        self._lock = threading.Condition()
+        self._alive: set[int] = set()
+        self._sent = self._sent_bytes = 0
+        self._round = 0
+        self._info: dict[str, Any] = {}
+        self._closed = False
+
+    # -- transport hooks ------------------------------------------------------------
+
+    @abstractmethod
+    def _transmit(self, kind: str, key: str, payload: bytes) -> None:
+        """Send ``payload`` on ``key`` to every other node."""
+
+    @abstractmethod
+    def _query_info(self, peer: int, timeout: float) -> list[tuple[str, bytes]]:
+        """Ask ``peer`` for its info; return the ``(key, payload)`` replies."""
+
+    @abstractmethod
+    def _shutdown(self) -> None:
+        """Release the transport."""
+
+    def _set_alive(self, peer: int, alive: bool) -> None:
+        """Called by the transport when a liveliness token appears or disappears."""
+        if peer == self.config.node_id or peer not in self.config.members:
+            return
+        with self._lock:
+            if alive:
+                self._alive.add(peer)
+            else:
+                self._alive.discard(peer)
+            self._lock.notify_all()
+
+    def _info_reply(self) -> bytes:
+        """Wire bytes of this node's info message (kind ``info``)."""
+        with self._lock:
+            body, round_ = dict(self._info), self._round
+        _, payload = seal(
+            mission=self.config.mission,
+            sender=self.config.node_id,
+            kind="info",
+            round=round_,
+            seq=self._seq.next(),
+            body=body,
+            key=self.config.key,
+        )
+        return payload
+
+    # -- public interface -----------------------------------------------------------
+
+    def publish(self, kind: str, round: int, body: Mapping[str, Any]) -> Envelope:
+        """Sign and send a ``state``, ``commit`` or ``status`` message.
+
+        Raises:
+            WireError: the body holds a non-finite value or ``x`` of the wrong length.
+            MeshClosedError: the bus is closed. MeshConfigError: an observer tried to publish.
+        """
+        self._check_open()
+        if self.config.observer:
+            raise MeshConfigError("observer", "an observer does not publish")
+        if kind not in PUBLISHED_KINDS:
+            raise MeshConfigError("kind", f"{kind!r} is not one of {PUBLISHED_KINDS}")
+        if type(round) is not int or round < 0:
+            raise MeshConfigError("round", f"must be an int >= 0, got {round!r}")
+        env, payload = seal(
+            mission=self.config.mission,
+            sender=self.config.node_id,
+            kind=kind,
+            round=round,
+            seq=self._seq.next(),
+            body=body,
+            key=self.config.key,
+        )
+        # A vector of the wrong length fails here, loudly, not silently at every receiver.
+        dim = self.config.dim
+        if kind in ("state", "commit") and dim is not None and len(env.x) != dim:
+            raise WireError(Reason.BAD_VALUE, f"x has {len(env.x)} values, expected {dim}")
+        with self._lock:
+            self._round = max(self._round, round)
+        self._transmit(kind, self.keys.key(kind, self.config.node_id), payload)
+        with self._lock:
+            self._sent += 1
+            self._sent_bytes += len(payload)
+        return env
+
+    def receive(self, timeout: float, *, max_items: int | None = None) -> list[Envelope]:
+        """Wait up to ``timeout`` s for messages; return those queued, oldest first."""
+        self._check_open()
+        return self.inbox.drain(timeout, max_items)
+
+    async def areceive(self, timeout: float, *, max_items: int | None = None) -> list[Envelope]:
+        """Asyncio form of :meth:`receive`."""
+        self._check_open()
+        return await self.inbox.adrain(timeout, max_items)
+
+    def alive(self) -> frozenset[int]:
+        """Members (other than this node) whose liveliness is currently seen."""
+        with self._lock:
+            return frozenset(self._alive)
+
+    def wait_for_peers(self, peers: Iterable[int], timeout: float) -> bool:
+        """Wait until every id in ``peers`` is alive; False on timeout."""
+        want = set(peers)
+        deadline = time.monotonic() + timeout
+        with self._lock:
+            while not want <= self._alive:
+                left = deadline - time.monotonic()
+                if left <= 0 or self._closed:
+                    return False
+                self._lock.wait(left)
+            return True
+
+    def set_info(self, body: Mapping[str, Any]) -> None:
+        """Set what this node answers to :meth:`get_info` (a JSON object, finite values)."""
+        with self._lock:
+            self._info = dict(body)
+
+    def get_info(self, peer: int, timeout: float = 2.0) -> dict[str, Any]:
+        """Ask ``peer`` for its node info.
+
+        Raises:
+            MeshTimeoutError: no valid answer within ``timeout`` s (bad replies are counted).
+        """
+        self._check_open()
+        for key, payload in self._query_info(peer, timeout):
+            try:
+                env = self.inbox.check(payload, key)
+            except WireError:
+                continue
+            if env.kind == "info" and env.sender == peer:
+                return env.body
+        raise MeshTimeoutError(f"no info from node {peer} within {timeout} s")
+
+    def rejections(self) -> dict[str, int]:
+        """Rejected messages by reason; every reason is present (0 if none)."""
+        return self.inbox.rejections()
+
+    def stats(self) -> BusStats:
+        with self._lock:
+            return BusStats(self._sent, self._sent_bytes, self.inbox.stats())
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def close(self) -> None:
+        """Leave the mesh; idempotent."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            self._lock.notify_all()
+        self.inbox.close()
+        self._shutdown()
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise MeshClosedError("the bus is closed")
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()

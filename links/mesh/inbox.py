@@ -1,0 +1,180 @@
+"""The receiving edge shared by every bus: validate, apply the link model, buffer.
+
+Transports call :meth:`Inbox.offer` from their own threads (a Zenoh callback, the memory
+bus's delivery thread). ``offer`` only parses, checks and appends to a bounded ring under
+a short lock; it never blocks on the consumer and never calls the transport, as Zenoh
+callbacks require. When the ring is full the oldest message is dropped (and counted):
+for neighbour state the newest round matters most.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+
+from links.mesh.errors import Reason, WireError
+from links.mesh.linkmodel import LinkModel, PerfectLinks
+from links.mesh.wire import Envelope, ReplayGuard, WireSpec, decode
+
+
+@dataclass(frozen=True, slots=True)
+class InboxStats:
+    """Counters of one inbox. ``bytes_received`` counts every payload, valid or not."""
+
+    accepted: int
+    overflowed: int
+    from_self: int
+    messages_received: int
+    bytes_received: int
+
+
+class Inbox:
+    """Validated, link-filtered, bounded receive queue of one node.
+
+    Args:
+        spec: what a valid message looks like.
+        node_id: the receiving node (the link model's ``receiver``; its own messages are
+            ignored).
+        link_model: applied to every valid message; default :class:`PerfectLinks`.
+        capacity: ring size; the oldest message is dropped when full.
+    """
+
+    def __init__(
+        self,
+        spec: WireSpec,
+        node_id: int,
+        *,
+        link_model: LinkModel | None = None,
+        capacity: int = 1024,
+    ) -> None:
+        if capacity < 1:
+            raise ValueError("capacity must be >= 1")
+        self._spec = spec
+        self._node_id = node_id
+        self._model: LinkModel = link_model if link_model is not None else PerfectLinks()
+        self._ring: deque[Envelope] = deque(maxlen=capacity)
+        self._cond = threading.Condition()
+        self._replay = ReplayGuard()
+        self._rejections = dict.fromkeys((r.value for r in Reason), 0)
+        self._accepted = self._overflowed = self._from_self = 0
+        self._messages = self._bytes = 0
+        self._closed = False
+        self._waiters: set[tuple[asyncio.AbstractEventLoop, asyncio.Event]] = set()
+
+    # -- transport side -------------------------------------------------------------
+
+    def check(self, payload: bytes, key_expr: str | None = None) -> Envelope:
+        """Validate ``payload`` fully (wire checks, link model, replay) and count it.
+
+        Returns the envelope without queueing it; raises :class:`WireError` if rejected.
+        A message from this node itself raises ``WireError(GARBAGE)`` without counting.
+        """
+        with self._cond:
+            self._messages += 1
+            self._bytes += len(payload)
+        try:
+            env = decode(payload, self._spec, key_expr=key_expr)
+        except WireError as exc:
+            self._count(exc.reason)
+            raise
+        if env.sender == self._node_id:
+            with self._cond:
+                self._from_self += 1
+            raise WireError(Reason.GARBAGE, "message from this node itself")
+        if not self._model.accepts(env.sender, self._node_id, env.round):
+            self._count(Reason.DROPPED_BY_LINK_MODEL)
+            raise WireError(Reason.DROPPED_BY_LINK_MODEL, f"{env.sender}→{self._node_id}")
+        if self._spec.key is not None and not self._replay.accept(env):
+            self._count(Reason.REPLAYED)
+            raise WireError(Reason.REPLAYED, f"seq {env.seq} from {env.sender} not new")
+        with self._cond:
+            self._accepted += 1
+        return env
+
+    def offer(self, payload: bytes, key_expr: str | None = None) -> Envelope | None:
+        """Validate and queue ``payload``; return the envelope, or None if rejected.
+
+        Never raises for a bad message and never blocks for long: safe in a callback.
+        """
+        try:
+            env = self.check(payload, key_expr)
+        except WireError:
+            return None
+        with self._cond:
+            if self._closed:
+                return None
+            if len(self._ring) == self._ring.maxlen:
+                self._overflowed += 1
+            self._ring.append(env)
+            self._cond.notify_all()
+            waiters = list(self._waiters)
+        for loop, event in waiters:
+            with contextlib.suppress(RuntimeError):  # that loop is closed
+                loop.call_soon_threadsafe(event.set)
+        return env
+
+    def _count(self, reason: Reason) -> None:
+        with self._cond:
+            self._rejections[reason.value] += 1
+
+    # -- consumer side --------------------------------------------------------------
+
+    def drain(self, timeout: float, max_items: int | None = None) -> list[Envelope]:
+        """Wait up to ``timeout`` s for at least one message, then return what is queued
+        (at most ``max_items``, oldest first). Returns ``[]`` on timeout or close."""
+        deadline = time.monotonic() + max(0.0, timeout)
+        with self._cond:
+            while not self._ring and not self._closed:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                self._cond.wait(left)
+            return self._pop(max_items)
+
+    async def adrain(self, timeout: float, max_items: int | None = None) -> list[Envelope]:
+        """Asyncio version of :meth:`drain`; does not block the event loop."""
+        loop = asyncio.get_running_loop()
+        event = asyncio.Event()
+        with self._cond:
+            if self._ring or self._closed:
+                return self._pop(max_items)
+            self._waiters.add((loop, event))
+        try:
+            async with asyncio.timeout(max(0.0, timeout)):
+                await event.wait()
+        except TimeoutError:
+            pass
+        finally:
+            with self._cond:
+                self._waiters.discard((loop, event))
+        with self._cond:
+            return self._pop(max_items)
+
+    def _pop(self, max_items: int | None) -> list[Envelope]:
+        n = len(self._ring) if max_items is None else min(max_items, len(self._ring))
+        return [self._ring.popleft() for _ in range(n)]
+
+    def rejections(self) -> dict[str, int]:
+        """Rejected messages by reason (every :class:`Reason` value is a key)."""
+        with self._cond:
+            return dict(self._rejections)
+
+    def stats(self) -> InboxStats:
+        with self._cond:
+            return InboxStats(
+                self._accepted, self._overflowed, self._from_self, self._messages, self._bytes
+            )
+
+    def close(self) -> None:
+        """Wake every waiter; later offers are dropped."""
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+            waiters = list(self._waiters)
+        for loop, event in waiters:
+            with contextlib.suppress(RuntimeError):
+                loop.call_soon_threadsafe(event.set)
