@@ -1,0 +1,140 @@
+"""The mock vehicle endpoint: :class:`~links.mavlink.mock_autopilot.MockAutopilot` on a
+real socket.
+
+It listens on a pymavlink URL (``udpin:127.0.0.1:14550`` or ``tcpin:127.0.0.1:5760``;
+port 0 picks a free port, see :attr:`MockVehicle.client_url`) and speaks MAVLink 2 from
+component 1 (``MAV_COMP_ID_AUTOPILOT1``), which is what MAVSDK needs to find it. Over UDP
+it answers the address that last wrote to it; over TCP it accepts one GCS at a time.
+
+Used in tests as a context manager running in a thread::
+
+    with MockVehicle("udpin:127.0.0.1:0", MockConfig(persona=Persona.ardupilot())) as mock:
+        link = PymavlinkVehicle.connect(mock.client_url)
+
+and as a process by ``parallax mock-vehicle``, which calls :meth:`MockVehicle.serve`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from links.mavlink.codec import dialect, mavutil
+from links.mavlink.errors import MavlinkConnectionError, UrlError
+from links.mavlink.mock_autopilot import MockAutopilot, MockConfig
+from links.mavlink.urls import LinkUrl, parse_url
+
+_M = dialect
+
+
+class MockVehicle:
+    """A mock vehicle serving one listening URL.
+
+    Args:
+        listen: ``udpin:HOST:PORT`` or ``tcpin:HOST:PORT`` (port 0: any free port).
+        config: the vehicle and its faults.
+        clock: monotonic clock in seconds (tests may pass their own).
+    """
+
+    def __init__(
+        self,
+        listen: str | LinkUrl,
+        config: MockConfig | None = None,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        url = parse_url(listen) if isinstance(listen, str) else listen
+        if not url.listens:
+            raise UrlError(str(listen), "the mock vehicle listens: use udpin: or tcpin:")
+        self.listen_url = url
+        self.config = config or MockConfig()
+        self.clock = clock
+        self.autopilot = MockAutopilot(self.config, clock())
+        self.lock = threading.Lock()
+        self._conn: Any = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self.bound_url: LinkUrl = url
+
+    # -- lifecycle ------------------------------------------------------------------------
+    def open(self) -> MockVehicle:
+        """Bind the socket (without serving yet); fills :attr:`bound_url`."""
+        try:
+            self._conn = mavutil.mavlink_connection(
+                self.listen_url.pymavlink(),
+                source_system=self.config.sysid,
+                source_component=_M.MAV_COMP_ID_AUTOPILOT1,
+            )
+        except OSError as exc:
+            raise MavlinkConnectionError(
+                f"mock vehicle cannot listen on {self.listen_url}: {exc}"
+            ) from exc
+        sock = self._conn.listen if self.listen_url.scheme == "tcpin" else self._conn.port
+        self.bound_url = self.listen_url.with_port(sock.getsockname()[1])
+        return self
+
+    @property
+    def client_url(self) -> str:
+        """The pymavlink URL a GCS uses to reach this mock (``udpout:…`` or ``tcp:…``)."""
+        u = self.bound_url
+        scheme = "udpout" if u.scheme == "udpin" else "tcp"
+        host = "127.0.0.1" if u.host in ("0.0.0.0", "") else u.host
+        return f"{scheme}:{host}:{u.port}"
+
+    @property
+    def mavsdk_url(self) -> str:
+        """The MAVSDK URL a GCS uses to reach this mock (``udpout://…`` or ``tcpout://…``)."""
+        return parse_url(self.client_url).mavsdk()
+
+    def start(self) -> MockVehicle:
+        """Bind (if needed) and serve in a daemon thread."""
+        if self._conn is None:
+            self.open()
+        self._stop.clear()
+        self._thread = threading.Thread(
+            target=self.serve, name=f"mock-vehicle-{self.config.sysid}", daemon=True
+        )
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        """Stop serving and close the socket. Idempotent."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+            self._thread = None
+        if self._conn is not None:
+            try:
+                self._conn.close()
+            finally:
+                self._conn = None
+
+    def __enter__(self) -> MockVehicle:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # -- serving --------------------------------------------------------------------------
+    def serve(self, stop: threading.Event | None = None) -> None:
+        """Serve until ``stop`` (or :meth:`stop`) is set. Blocks."""
+        if self._conn is None:
+            self.open()
+        stop_event = stop or self._stop
+        conn = self._conn
+        while not stop_event.is_set() and not self._stop.is_set():
+            now = self.clock()
+            with self.lock:
+                for _ in range(200):
+                    msg = conn.recv_msg()
+                    if msg is None:
+                        break
+                    self.autopilot.handle(msg, now)
+                out = self.autopilot.tick(now)
+            for m in out:
+                with contextlib.suppress(OSError):  # the peer went away
+                    conn.mav.send(m)
+            conn.select(0.005)

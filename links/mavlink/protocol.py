@@ -1,0 +1,360 @@
+"""The MAVLink mission protocol, client side, as I/O-free state machines.
+
+A transfer never touches a socket or a clock: it is given messages and the time, and
+returns the messages to send. :func:`run_transfer` drives one with a ``send`` and a
+``receive`` function, so the pymavlink backend, the in-memory tests and the benchmark run
+the same code.
+
+Upload (GCS → vehicle)::
+
+    MISSION_COUNT(n) ─▶            ◀─ MISSION_REQUEST_INT(0)   (or legacy MISSION_REQUEST)
+    MISSION_ITEM_INT(0) ─▶         ◀─ MISSION_REQUEST_INT(1)
+    …                              ◀─ MISSION_ACK(result)
+
+Download (read-back)::
+
+    MISSION_REQUEST_LIST ─▶        ◀─ MISSION_COUNT(n)
+    MISSION_REQUEST_INT(0) ─▶      ◀─ MISSION_ITEM_INT(0)
+    …  MISSION_ACK(ACCEPTED) ─▶
+
+Timeouts and retries follow the protocol's defaults (:class:`Timeouts`): the message
+last sent is sent again when no answer came within ``count_s`` (MISSION_COUNT,
+MISSION_REQUEST_LIST) or ``item_s`` (items, item requests), at most ``retries`` times in a
+row; each step forward resets the count. After the last retry the transfer fails with
+:class:`~links.mavlink.errors.MavlinkTimeoutError` and tells the vehicle with a
+``MISSION_ACK(MAV_MISSION_OPERATION_CANCELLED)``. A ``MISSION_ACK`` other than
+``MAV_MISSION_ACCEPTED`` fails it with :class:`~links.mavlink.errors.MissionNackError`.
+Legacy ``MISSION_REQUEST`` is answered with ``MISSION_ITEM_INT``, as the protocol asks.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from links.mavlink.codec import Message, dialect, enum_name
+from links.mavlink.errors import (
+    MavlinkError,
+    MavlinkTimeoutError,
+    MissionNackError,
+    MissionProtocolError,
+)
+from links.mavlink.items import MissionItem
+
+_M = dialect
+
+
+@dataclass(frozen=True, slots=True)
+class Timeouts:
+    """Mission protocol timing.
+
+    Attributes:
+        count_s: wait for the answer to MISSION_COUNT / MISSION_REQUEST_LIST, seconds.
+        item_s: wait for the answer to an item or an item request, seconds.
+        retries: resends in a row before giving up.
+    """
+
+    count_s: float = 1.5
+    item_s: float = 0.25
+    retries: int = 5
+
+    def __post_init__(self) -> None:
+        if not (self.count_s > 0 and self.item_s > 0):
+            raise ValueError("timeouts must be positive")
+        if self.retries < 0:
+            raise ValueError("retries must be >= 0")
+
+    @property
+    def worst_case_silence_s(self) -> float:
+        """Time until a transfer to a silent vehicle fails: ``count_s × (retries + 1)``."""
+        return self.count_s * (self.retries + 1)
+
+
+DEFAULT_TIMEOUTS = Timeouts()
+"""The protocol's default timing (1.5 s count, 250 ms items, 5 retries)."""
+
+
+class _Transfer:
+    """Common bookkeeping: target filtering, resend timer, result."""
+
+    operation = "transfer"
+
+    def __init__(
+        self,
+        mav: Any,
+        target_system: int,
+        target_component: int,
+        mission_type: int,
+        timeouts: Timeouts,
+    ) -> None:
+        self.mav = mav
+        self.target_system = target_system
+        self.target_component = target_component
+        self.mission_type = mission_type
+        self.timeouts = timeouts
+        self.done = False
+        self.error: MavlinkError | None = None
+        self.next_deadline = float("inf")
+        self.resends = 0
+        self._last: Message | None = None
+        self._retries_left = timeouts.retries
+        self._waiting_for = ""
+        self._wait_s = timeouts.count_s
+
+    # -- helpers ---------------------------------------------------------------------
+    def _ours(self, msg: Message) -> bool:
+        """From our target, addressed to us (or broadcast), of our mission type."""
+        if msg.get_srcSystem() != self.target_system:
+            return False
+        if msg.get_srcComponent() != self.target_component:
+            return False
+        target = getattr(msg, "target_system", 0)
+        if target not in (0, self.mav.srcSystem):
+            return False
+        return getattr(msg, "mission_type", _M.MAV_MISSION_TYPE_MISSION) == self.mission_type
+
+    def _send(self, msg: Message, now: float, waiting_for: str, wait_s: float) -> list[Message]:
+        self._last = msg
+        self._waiting_for = waiting_for
+        self._wait_s = wait_s
+        self.next_deadline = now + wait_s
+        return [msg]
+
+    def _progress(self) -> None:
+        self._retries_left = self.timeouts.retries
+
+    def _finish(self, error: MavlinkError | None = None) -> None:
+        self.done = True
+        self.error = error
+        self.next_deadline = float("inf")
+
+    def _cancel(self) -> Message:
+        return self.mav.mission_ack_encode(
+            self.target_system,
+            self.target_component,
+            _M.MAV_MISSION_OPERATION_CANCELLED,
+            self.mission_type,
+        )
+
+    def _nack(self, msg: Message) -> list[Message]:
+        result = int(msg.type)
+        self._finish(
+            MissionNackError(result, enum_name("MAV_MISSION_RESULT", result), self.operation)
+        )
+        return []
+
+    # -- interface ---------------------------------------------------------------------
+    def poll(self, now: float) -> list[Message]:
+        """Handle the passage of time: resend or give up. Returns messages to send."""
+        if self.done or now < self.next_deadline or self._last is None:
+            return []
+        if self._retries_left <= 0:
+            total = self._wait_s * (self.timeouts.retries + 1)
+            self._finish(
+                MavlinkTimeoutError(
+                    self._waiting_for,
+                    total,
+                    f"mission {self.operation}, {self.timeouts.retries} retries",
+                )
+            )
+            return [self._cancel()]
+        self._retries_left -= 1
+        self.resends += 1
+        self.next_deadline = now + self._wait_s
+        return [self._last]
+
+
+class UploadTransfer(_Transfer):
+    """Upload of a mission (the items are sent exactly as given, renumbered by position).
+
+    Args:
+        items: the items to upload; item ``i`` is sent with ``seq = i``.
+        mav: codec (see :func:`links.mavlink.codec.codec`) that builds our messages.
+        target_system, target_component: the vehicle.
+        mission_type: ``MAV_MISSION_TYPE``.
+        timeouts: protocol timing.
+    """
+
+    operation = "upload"
+
+    def __init__(
+        self,
+        items: Sequence[MissionItem],
+        mav: Any,
+        target_system: int,
+        target_component: int,
+        mission_type: int = _M.MAV_MISSION_TYPE_MISSION,
+        timeouts: Timeouts = Timeouts(),
+    ) -> None:
+        super().__init__(mav, target_system, target_component, mission_type, timeouts)
+        self.items = tuple(
+            MissionItem(**{**_fields(it), "seq": i, "mission_type": mission_type})
+            for i, it in enumerate(items)
+        )
+        self.highest_requested = -1
+        self.result: tuple[MissionItem, ...] = ()
+
+    def start(self, now: float) -> list[Message]:
+        """Begin: send MISSION_COUNT."""
+        count = self.mav.mission_count_encode(
+            self.target_system, self.target_component, len(self.items), self.mission_type
+        )
+        waiting = "MISSION_ACK" if not self.items else "MISSION_REQUEST for item 0"
+        return self._send(count, now, waiting, self.timeouts.count_s)
+
+    def handle(self, msg: Message, now: float) -> list[Message]:
+        """React to one received message; returns messages to send."""
+        if self.done or not self._ours(msg):
+            return []
+        kind = msg.get_type()
+        if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            seq = int(msg.seq)
+            if not 0 <= seq < len(self.items):
+                self._finish(
+                    MissionProtocolError(
+                        f"vehicle requested item {seq} of a {len(self.items)}-item mission"
+                    )
+                )
+                return [self._cancel()]
+            if seq > self.highest_requested:
+                self.highest_requested = seq
+                self._progress()
+            item = self.items[seq].to_message(self.mav, self.target_system, self.target_component)
+            last = seq == len(self.items) - 1
+            waiting = "MISSION_ACK" if last else f"MISSION_REQUEST for item {seq + 1}"
+            return self._send(item, now, waiting, self.timeouts.item_s)
+        if kind == "MISSION_ACK":
+            if int(msg.type) != _M.MAV_MISSION_ACCEPTED:
+                return self._nack(msg)
+            if self.highest_requested != len(self.items) - 1:
+                self._finish(
+                    MissionProtocolError(
+                        f"MISSION_ACK accepted after {self.highest_requested + 1} of "
+                        f"{len(self.items)} items were requested"
+                    )
+                )
+                return []
+            self.result = self.items
+            self._finish()
+        return []
+
+
+class DownloadTransfer(_Transfer):
+    """Download (read-back) of the vehicle's mission.
+
+    The items come back as the vehicle reports them (``result``), numbered from 0.
+    """
+
+    operation = "download"
+
+    def __init__(
+        self,
+        mav: Any,
+        target_system: int,
+        target_component: int,
+        mission_type: int = _M.MAV_MISSION_TYPE_MISSION,
+        timeouts: Timeouts = Timeouts(),
+    ) -> None:
+        super().__init__(mav, target_system, target_component, mission_type, timeouts)
+        self.count: int | None = None
+        self._items: list[MissionItem] = []
+        self.result: tuple[MissionItem, ...] = ()
+
+    def start(self, now: float) -> list[Message]:
+        """Begin: send MISSION_REQUEST_LIST."""
+        req = self.mav.mission_request_list_encode(
+            self.target_system, self.target_component, self.mission_type
+        )
+        return self._send(req, now, "MISSION_COUNT", self.timeouts.count_s)
+
+    def _request(self, seq: int, now: float) -> list[Message]:
+        req = self.mav.mission_request_int_encode(
+            self.target_system, self.target_component, seq, self.mission_type
+        )
+        return self._send(req, now, f"MISSION_ITEM_INT {seq}", self.timeouts.item_s)
+
+    def _accept(self) -> list[Message]:
+        self.result = tuple(self._items)
+        self._finish()
+        return [
+            self.mav.mission_ack_encode(
+                self.target_system,
+                self.target_component,
+                _M.MAV_MISSION_ACCEPTED,
+                self.mission_type,
+            )
+        ]
+
+    def handle(self, msg: Message, now: float) -> list[Message]:
+        """React to one received message; returns messages to send."""
+        if self.done or not self._ours(msg):
+            return []
+        kind = msg.get_type()
+        if kind == "MISSION_COUNT":
+            if self.count is not None:
+                return []  # a duplicate answer to a resent MISSION_REQUEST_LIST
+            self.count = int(msg.count)
+            self._progress()
+            if self.count == 0:
+                return self._accept()
+            return self._request(0, now)
+        if kind in ("MISSION_ITEM_INT", "MISSION_ITEM") and self.count is not None:
+            seq = int(msg.seq)
+            if seq != len(self._items):
+                return []  # a late duplicate; the timer resends our request
+            self._items.append(MissionItem.from_message(msg))
+            self._progress()
+            if len(self._items) == self.count:
+                return self._accept()
+            return self._request(len(self._items), now)
+        if kind == "MISSION_ACK" and int(msg.type) != _M.MAV_MISSION_ACCEPTED:
+            return self._nack(msg)
+        return []
+
+
+def _fields(item: MissionItem) -> dict[str, Any]:
+    return {name: getattr(item, name) for name in MissionItem.__slots__}
+
+
+Transfer = UploadTransfer | DownloadTransfer
+
+
+def run_transfer(
+    transfer: Transfer,
+    *,
+    send: Callable[[Message], None],
+    receive: Callable[[float], Message | None],
+    clock: Callable[[], float] = time.monotonic,
+) -> tuple[MissionItem, ...]:
+    """Drive ``transfer`` to its end.
+
+    Args:
+        transfer: a fresh :class:`UploadTransfer` or :class:`DownloadTransfer`.
+        send: sends one message object.
+        receive: returns the next received message, waiting at most the given seconds,
+            or ``None``.
+        clock: monotonic time in seconds.
+
+    Returns:
+        the uploaded items (upload) or the items read back (download).
+
+    Raises:
+        MavlinkError: the transfer's error (timeout, NACK, protocol error). The time taken
+            is bounded by the timeouts: each wait is at most ``count_s`` or ``item_s``
+            and every step forward or resend is counted.
+    """
+    for msg in transfer.start(clock()):
+        send(msg)
+    while not transfer.done:
+        wait = max(0.0, min(transfer.next_deadline - clock(), 0.1))
+        msg = receive(wait)
+        now = clock()
+        out = transfer.handle(msg, now) if msg is not None else []
+        out += transfer.poll(now)
+        for m in out:
+            send(m)
+    if transfer.error is not None:
+        raise transfer.error
+    return transfer.result
