@@ -217,7 +217,7 @@ def decode(payload: bytes, spec: WireSpec, *, key_expr: str | None = None) -> En
         )
     except _NonFiniteError as exc:
         raise WireError(Reason.BAD_VALUE, f"non-finite literal {exc}") from None
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+    except (ValueError, RecursionError) as exc:  # bad UTF-8, bad JSON, too many digits
         raise WireError(Reason.GARBAGE, f"not JSON: {type(exc).__name__}") from None
     if not isinstance(doc, dict):
         raise WireError(Reason.GARBAGE, f"not a JSON object but {type(doc).__name__}")
@@ -266,9 +266,10 @@ def decode(payload: bytes, spec: WireSpec, *, key_expr: str | None = None) -> En
             raise WireError(Reason.BAD_VALUE, "body.x is not a list of numbers")
         if (spec.dim is None and not x) or (spec.dim is not None and len(x) != spec.dim):
             raise WireError(Reason.BAD_VALUE, f"body.x has {len(x)} values, expected {spec.dim}")
-        x_float = [float(v) for v in x]
-        if not all(math.isfinite(v) for v in x_float):  # huge ints overflow to inf
-            raise WireError(Reason.BAD_VALUE, "non-finite number in body.x")
+        try:
+            x_float = [float(v) for v in x]
+        except OverflowError:  # an int beyond the float range
+            raise WireError(Reason.BAD_VALUE, "number out of float range in body.x") from None
         body["x"] = x_float
     if spec.key is not None:
         if tag is None:
