@@ -13,7 +13,11 @@ import sys
 from planner.errors import PlannerError
 
 # Modules that register a subcommand, in the order ``parallax --help`` lists them.
-COMMAND_MODULES: tuple[str, ...] = ("planner.commands.check",)
+COMMAND_MODULES: tuple[str, ...] = (
+    "planner.commands.check",
+    "planner.commands.upload",
+    "planner.commands.mock_vehicle",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,108 @@
+"""``parallax mock-vehicle``: a mock MAVLink 2 vehicle on a UDP or TCP socket.
+
+Speaks heartbeat (component 1), GLOBAL_POSITION_INT, HOME_POSITION, commands and the
+full mission protocol, as ArduPilot or PX4 would, with injectable faults. Prints one
+line ``listening on URL (connect with CLIENT_URL)`` once bound (port 0 picks a free
+port), then serves until SIGINT or SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import threading
+
+from links.mavlink.codec import enum_value
+from links.mavlink.errors import MavlinkError
+from links.mavlink.mock_autopilot import Faults, MockConfig, Persona
+from links.mavlink.mock_vehicle import MockVehicle
+
+
+def _home(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    try:
+        lat, lon, alt = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--home {text!r}: expected LAT,LON,ALT") from None
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+        raise argparse.ArgumentTypeError(f"--home {text!r}: latitude/longitude out of range")
+    return lat, lon, alt
+
+
+def _probability(text: str) -> float:
+    try:
+        p = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0 <= p < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be in [0, 1)")
+    return p
+
+
+def _nack(text: str) -> int:
+    if text.isdigit():
+        return int(text)
+    try:
+        return enum_value("MAV_MISSION_RESULT", text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("mock-vehicle", help="run a mock MAVLink vehicle", description=__doc__)
+    p.add_argument("--listen", required=True, metavar="URL", help="udpin:HOST:PORT or tcpin:…")
+    p.add_argument("--sysid", type=int, default=1, metavar="N")
+    p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="px4")
+    p.add_argument("--home", type=_home, default=(47.397742, 8.545594, 488.0), metavar="L,L,A")
+    p.add_argument("--lose-requests", type=_probability, default=0.0, metavar="P")
+    p.add_argument("--lose-items", type=_probability, default=0.0, metavar="P")
+    p.add_argument("--nack", type=_nack, metavar="RESULT", help="e.g. MAV_MISSION_NO_SPACE")
+    p.add_argument("--delay", type=float, default=0.0, metavar="S")
+    p.add_argument("--no-answer", action="store_true", help="ignore the mission protocol")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--speed", type=float, default=12.0, metavar="M/S", help="horizontal speed")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    lat, lon, alt = args.home
+    try:
+        config = MockConfig(
+            sysid=args.sysid,
+            persona=Persona.named(args.autopilot),
+            home_lat_deg=lat,
+            home_lon_deg=lon,
+            home_alt_m=alt,
+            faults=Faults(
+                lose_requests=args.lose_requests,
+                lose_items=args.lose_items,
+                nack=args.nack,
+                delay_s=args.delay,
+                no_answer=args.no_answer,
+                seed=args.seed,
+            ),
+            speed_h_mps=args.speed,
+        )
+        mock = MockVehicle(args.listen, config).open()
+    except (ValueError, MavlinkError) as exc:
+        print(f"parallax mock-vehicle: error: {exc}", flush=True)
+        return 2
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stop.set()
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    print(
+        f"mock vehicle sysid {args.sysid} ({args.autopilot}) listening on {mock.bound_url} "
+        f"(connect with {mock.client_url})",
+        flush=True,
+    )
+    try:
+        mock.serve(stop)
+    finally:
+        mock.stop()
+        for s, h in old.items():
+            signal.signal(s, h)
+    print("mock vehicle stopped", flush=True)
+    return 0
