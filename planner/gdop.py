@@ -139,9 +139,15 @@ def unit_cost_exact(gamma_i: float, gamma_j: float, gamma_ij: float) -> float:
     return float(np.sqrt(np.sin(gamma_i) ** 2 + np.sin(gamma_j) ** 2) / np.sin(gamma_ij) ** 2)
 
 
-def unit_cost_simplified(delta_azimuth_rad: float) -> float:
-    """The paper's small-angle unit cost J* = √2 / (φ_i − φ_j)² (eq. 26)."""
-    return float(np.sqrt(2.0) / delta_azimuth_rad**2)
+def unit_cost_simplified(separation_rad: float) -> float:
+    """The paper's small-angle unit cost J* = √2 / γ_ij² (eq. 26).
+
+    γ_ij is the line-of-sight separation angle of the unit — the paper's azimuth
+    difference φ_i − φ_j measured in the unit's own observation plane (the plane of
+    S_i, S_j and T), not in the layer plane. Valid when γ_ij and the unit's tilt Δδ are
+    small (see docs/model.md).
+    """
+    return float(np.sqrt(2.0) / separation_rad**2)
 
 
 def triangle_angles(
