@@ -1,0 +1,479 @@
+"""Planning objectives over the decision vector x = (ρ_0, φ_0, ρ_1, φ_1, …) and their gradients.
+
+The formation minimises F(x) = Σ_i f_i(x) over the box X (see :mod:`planner.formation`).
+Node i evaluates its local cost f_i with its *own* estimate T̂_i of the target position;
+the global cost is Σ_i f_i at the true target. Two accuracy terms are offered:
+
+``paper`` (paper §4, eqs. 21–26): Σ over in-layer units (adjacent slots of a ring,
+:func:`planner.formation.unit_pairs`) of the unit GDOP
+
+- ``exact``:      U_ij = sqrt(σ_i² R_i² + σ_j² R_j²) / sin γ_ij
+                  (R the slant ranges, γ_ij the apex angle at T: the unit's LOS separation)
+- ``simplified``: U*_ij = l sqrt(σ_i² + σ_j²) / γ_ij²  (small-angle form, R ≈ l/γ)
+
+Node i's share is half of each unit its slot belongs to:
+f_i = ½ Σ_{units u ∋ slot(i)} U_u(T̂_i), so Σ_i f_i = Σ_u U_u. Every ring at ρ_lo,q is the
+optimum (:func:`planner.formation.paper_optimum`); the rotations have no gradient.
+
+``crlb``: the network GDOP G(x) = sqrt(trace(F⁻¹)) of the whole formation (MODEL §3). It
+does not separate by UAV, so each node carries f_i = G(x; T̂_i) / N (N the formation's
+size): Σ_i f_i = G at a common target. Nodes differ through their target estimates and
+their transit terms.
+
+Transit (both objectives, weight μ in 1/m when the accuracy term is in metres):
+f_i += μ |p_i(x) − p_i,now|², p_i,now known only to UAV i.
+
+Slot ownership. The slot that UAV i takes in f_i is fixed when the problem is built: the
+minimum-transit assignment (scipy ``linear_sum_assignment``) of each layer's UAVs to the
+slots of the initial decision :attr:`Problem.x_init`. That keeps every f_i smooth, so its
+gradient is exact. :meth:`Problem.positions` (what a plan reports and flies) re-solves the
+assignment at the given x.
+
+The common rotation. With the target on the layer axis, rotating every ring together
+changes no unit GDOP and no network GDOP: it has no gradient. It is then set by the
+initial copies (every node starts from :attr:`Problem.x_init`, whose rotations are the
+minimum-transit rotations of the UAVs' current positions) unless a transit term pins it.
+
+Gradients are analytic (chain rule through the slot positions
+p_k = C_q + ρ (cos a_k e1 + sin a_k e2), a_k = φ + kΔ(ρ), Δ = 2 arcsin(l / 2ρ)), except the
+``azel`` network GDOP's per-sensor derivative, which is taken by complex-step
+differentiation (exact to rounding, no truncation error).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planner import formation as fm
+from planner import gdop
+from planner.scenario import OBJECTIVES, PAPER_FORMS, Scenario, build_formation
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One planning problem: formation, angle errors, objective, transit term.
+
+    Attributes:
+        formation: the layered formation (target, basis, baseline, layers).
+        sigma_by_id: bearing error σ_i (rad) of each UAV id.
+        error_model: ``"isotropic"`` or ``"azel"`` (MODEL §3).
+        objective: ``"paper"`` or ``"crlb"``.
+        form: ``"exact"`` or ``"simplified"`` (``paper`` only).
+        transit_weight: μ ≥ 0 of the transit term.
+        current_by_id: current position (ENU m, ``(3,)``) of each UAV id.
+        x_init: the common initial decision ``(2(Q+1),)`` (see module docstring).
+        owner_row: for each UAV id, its row in :func:`planner.formation.slot_positions`
+            used by the local costs (the fixed slot ownership).
+    """
+
+    formation: fm.Formation
+    sigma_by_id: dict[int, float]
+    error_model: str
+    objective: str
+    form: str
+    transit_weight: float
+    current_by_id: dict[int, np.ndarray]
+    x_init: np.ndarray = field(repr=False)
+    owner_row: dict[int, int] = field(repr=False)
+
+    # --- derived, cached -------------------------------------------------------------
+
+    @property
+    def uav_ids(self) -> tuple[int, ...]:
+        """UAV ids, sorted."""
+        return tuple(sorted(self.sigma_by_id))
+
+    @property
+    def n_uavs(self) -> int:
+        return len(self.sigma_by_id)
+
+    @property
+    def dim(self) -> int:
+        return self.formation.dim
+
+    @property
+    def constraints(self) -> fm.ConstraintSet:
+        return self.formation.constraint_set()
+
+    def _row_sigma(self) -> np.ndarray:
+        """σ of the owner of each slot row, ``(N,)``."""
+        sig = np.empty(self.n_uavs)
+        for uid, row in self.owner_row.items():
+            sig[row] = self.sigma_by_id[uid]
+        return sig
+
+    # --- positions ------------------------------------------------------------------
+
+    def positions(self, x: np.ndarray) -> dict[int, np.ndarray]:
+        """Slot (ENU m) of each UAV id for x: minimum-transit assignment in each layer."""
+        return fm.order_slots_for_uavs(self.formation, np.asarray(x, float), self.current_by_id)
+
+    def owned_positions(self, x: np.ndarray) -> dict[int, np.ndarray]:
+        """Slot of each UAV id under the fixed ownership used by the costs."""
+        p = fm.slot_positions(np.asarray(x, float), self.formation)
+        return {uid: p[row] for uid, row in self.owner_row.items()}
+
+    # --- costs ----------------------------------------------------------------------
+
+    def local_cost(self, uav_id: int, x: np.ndarray, target_enu: np.ndarray) -> float:
+        """f_i(x) with node i's own target estimate ``target_enu`` ``(3,)``."""
+        return self._local(uav_id, x, target_enu, want_grad=False)[0]
+
+    def local_gradient(self, uav_id: int, x: np.ndarray, target_enu: np.ndarray) -> np.ndarray:
+        """∇f_i(x) ``(2(Q+1),)`` with node i's own target estimate."""
+        g = self._local(uav_id, x, target_enu, want_grad=True)[1]
+        assert g is not None
+        return g
+
+    def local_cost_and_gradient(
+        self, uav_id: int, x: np.ndarray, target_enu: np.ndarray
+    ) -> tuple[float, np.ndarray]:
+        """(f_i(x), ∇f_i(x)) in one evaluation."""
+        f, g = self._local(uav_id, x, target_enu, want_grad=True)
+        assert g is not None
+        return f, g
+
+    def global_cost(self, x: np.ndarray, target_enu: np.ndarray | None = None) -> float:
+        """Σ_i f_i(x), every node using ``target_enu`` (default: the true target)."""
+        return self._global(x, target_enu, want_grad=False)[0]
+
+    def global_gradient(self, x: np.ndarray, target_enu: np.ndarray | None = None) -> np.ndarray:
+        """∇ Σ_i f_i(x) at ``target_enu`` (default: the true target)."""
+        g = self._global(x, target_enu, want_grad=True)[1]
+        assert g is not None
+        return g
+
+    def accuracy_cost(self, x: np.ndarray, target_enu: np.ndarray | None = None) -> float:
+        """The accuracy part of the global cost (no transit term)."""
+        t = self.formation.target_enu_m if target_enu is None else np.asarray(target_enu, float)
+        p = fm.slot_positions(np.asarray(x, float), self.formation)
+        if self.objective == "crlb":
+            return _network_gdop_and_grad(p, t, self._row_sigma(), self, want_grad=False)[0]
+        units = np.array(fm.unit_pairs(self.formation), dtype=int).reshape(-1, 2)
+        return float(np.sum(_unit_costs(p, t, self._row_sigma(), units, self, False)[0]))
+
+    def gdop_m(self, x: np.ndarray) -> float:
+        """Network GDOP (m) of formation x (:meth:`positions`) at the true target."""
+        pos = self.positions(x)
+        ids = sorted(pos)
+        return gdop.network_gdop(
+            np.array([pos[i] for i in ids]),
+            self.formation.target_enu_m,
+            np.array([self.sigma_by_id[i] for i in ids]),
+            self.error_model,
+            self.formation.basis[:, 2],
+        )
+
+    def gdop_bound_m(self, x: np.ndarray) -> float:
+        """Physical lower bound (m) on the network GDOP at the ranges of formation x."""
+        pos = self.positions(x)
+        ids = sorted(pos)
+        return gdop.gdop_bound(
+            np.array([pos[i] for i in ids]),
+            self.formation.target_enu_m,
+            np.array([self.sigma_by_id[i] for i in ids]),
+            self.error_model,
+            self.formation.basis[:, 2],
+        )
+
+    # --- internals ---------------------------------------------------------------------
+
+    def _local(
+        self, uav_id: int, x: np.ndarray, target_enu: np.ndarray, want_grad: bool
+    ) -> tuple[float, np.ndarray | None]:
+        x = np.asarray(x, float)
+        t = np.asarray(target_enu, float)
+        p = fm.slot_positions(x, self.formation)
+        sig = self._row_sigma()
+        row = self.owner_row[uav_id]
+        dp = np.zeros_like(p) if want_grad else None
+        if self.objective == "crlb":
+            g_val, g_dp = _network_gdop_and_grad(p, t, sig, self, want_grad)
+            f = g_val / self.n_uavs
+            if dp is not None and g_dp is not None:
+                dp += g_dp / self.n_uavs
+        else:
+            units = _units_of_row(self.formation, row)
+            costs, c_dp = _unit_costs(p, t, sig, units, self, want_grad)
+            f = 0.5 * float(np.sum(costs))
+            if dp is not None and c_dp is not None:
+                dp += 0.5 * c_dp
+        if self.transit_weight > 0.0:
+            diff = p[row] - self.current_by_id[uav_id]
+            f += self.transit_weight * float(diff @ diff)
+            if dp is not None:
+                dp[row] += 2.0 * self.transit_weight * diff
+        if dp is None:
+            return f, None
+        return f, _chain_to_x(x, self.formation, dp)
+
+    def _global(
+        self, x: np.ndarray, target_enu: np.ndarray | None, want_grad: bool
+    ) -> tuple[float, np.ndarray | None]:
+        x = np.asarray(x, float)
+        t = self.formation.target_enu_m if target_enu is None else np.asarray(target_enu, float)
+        p = fm.slot_positions(x, self.formation)
+        sig = self._row_sigma()
+        dp = np.zeros_like(p) if want_grad else None
+        if self.objective == "crlb":
+            f, g_dp = _network_gdop_and_grad(p, t, sig, self, want_grad)
+            if dp is not None and g_dp is not None:
+                dp += g_dp
+        else:
+            units = np.array(fm.unit_pairs(self.formation), dtype=int).reshape(-1, 2)
+            costs, c_dp = _unit_costs(p, t, sig, units, self, want_grad)
+            f = float(np.sum(costs))
+            if dp is not None and c_dp is not None:
+                dp += c_dp
+        if self.transit_weight > 0.0:
+            ids = list(self.owner_row)
+            rows = np.array([self.owner_row[i] for i in ids], dtype=int)
+            now = np.array([self.current_by_id[i] for i in ids])
+            diff = p[rows] - now
+            f += self.transit_weight * float(np.sum(diff * diff))
+            if dp is not None:
+                dp[rows] += 2.0 * self.transit_weight * diff
+        if dp is None:
+            return f, None
+        return f, _chain_to_x(x, self.formation, dp)
+
+
+# --- building -------------------------------------------------------------------------------
+
+
+def initial_decision(
+    formation: fm.Formation, current_by_id: dict[int, np.ndarray], *, grid: int = 720
+) -> np.ndarray:
+    """The common initial decision x_init from the UAVs' current positions.
+
+    ρ_q = the layer's mean distance from the target axis, clipped to [ρ_lo,q, ρ_hi,q];
+    φ_q = the minimum-transit rotation of the layer at that radius.
+    """
+    x = np.empty(formation.dim)
+    e1, e2, _ = formation.basis.T
+    for q, layer in enumerate(formation.layers):
+        cur = np.array([current_by_id[i] for i in layer.uav_ids])
+        d = cur - formation.target_enu_m
+        rho = float(np.mean(np.hypot(d @ e1, d @ e2)))
+        rho = float(np.clip(rho, layer.rho_lo_m, layer.rho_hi_m))
+        g = grid if layer.size <= 30 else max(90, grid // 4)
+        x[2 * q] = rho
+        x[2 * q + 1] = fm.min_transit_rotation(formation, q, rho, cur, grid=g)
+    return x
+
+
+def build_problem(
+    scenario: Scenario,
+    formation: fm.Formation | None = None,
+    *,
+    objective: str | None = None,
+    form: str | None = None,
+    transit_weight: float | None = None,
+    sigma_rad: float | None = None,
+    current_by_id: dict[int, np.ndarray] | None = None,
+) -> Problem:
+    """The :class:`Problem` of a scenario; keyword arguments override the scenario's choices.
+
+    ``sigma_rad`` replaces every UAV's σ; ``current_by_id`` replaces the UAVs' current
+    positions (default: the scenario's initial positions).
+    """
+    formation = build_formation(scenario) if formation is None else formation
+    objective = scenario.objective.name if objective is None else objective
+    form = scenario.objective.form if form is None else form
+    mu = scenario.objective.transit_weight if transit_weight is None else float(transit_weight)
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    if form not in PAPER_FORMS:
+        raise ValueError(f"form must be one of {PAPER_FORMS}, got {form!r}")
+    if mu < 0.0 or not math.isfinite(mu):
+        raise ValueError(f"transit weight must be finite and ≥ 0, got {mu}")
+    if sigma_rad is not None and not (sigma_rad > 0.0 and math.isfinite(sigma_rad)):
+        raise ValueError(f"sigma_rad must be > 0, got {sigma_rad}")
+    sigmas = {
+        u.id: (float(sigma_rad) if sigma_rad is not None else u.sigma_rad) for u in scenario.uavs
+    }
+    current = {
+        i: np.asarray(p, float) for i, p in (current_by_id or scenario.initial_positions()).items()
+    }
+    x0 = initial_decision(formation, current)
+    owner: dict[int, int] = {}
+    start = 0
+    for q, layer in enumerate(formation.layers):
+        slots = fm.layer_slots(formation, q, x0[2 * q], x0[2 * q + 1])
+        cur = np.array([current[i] for i in layer.uav_ids])
+        perm, _ = fm.assign_slots(slots, cur)
+        for k, uid in enumerate(layer.uav_ids):
+            owner[uid] = start + int(perm[k])
+        start += layer.size
+    x0.setflags(write=False)
+    return Problem(
+        formation=formation,
+        sigma_by_id=sigmas,
+        error_model=scenario.error_model,
+        objective=objective,
+        form=form,
+        transit_weight=mu,
+        current_by_id=current,
+        x_init=x0,
+        owner_row=owner,
+    )
+
+
+# --- geometry kernels -----------------------------------------------------------------------
+
+
+def _units_of_row(formation: fm.Formation, row: int) -> np.ndarray:
+    """The unit pairs ``(k, 2)`` (slot rows) that contain slot ``row``."""
+    return np.array([u for u in fm.unit_pairs(formation) if row in u], dtype=int).reshape(-1, 2)
+
+
+def _slot_jacobians(x: np.ndarray, formation: fm.Formation) -> tuple[np.ndarray, np.ndarray]:
+    """∂p_k/∂ρ_q and ∂p_k/∂φ_q of every slot row, each ``(N, 3)`` (q = the row's layer)."""
+    base = formation.baseline_m
+    e1, e2, _ = formation.basis.T
+    d_rho, d_phi = [], []
+    for q, layer in enumerate(formation.layers):
+        rho, phi = float(x[2 * q]), float(x[2 * q + 1])
+        k = np.arange(layer.size)
+        if layer.size > 1:
+            step = fm.ring_step(rho, base)
+            ratio = min(1.0, base / (2.0 * rho))
+            dstep = -(base / rho**2) / math.sqrt(max(1e-300, 1.0 - ratio**2))
+        else:
+            step, dstep = 0.0, 0.0
+        a = phi + step * k
+        radial = np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2
+        tangent = -np.sin(a)[:, None] * e1 + np.cos(a)[:, None] * e2
+        d_phi.append(rho * tangent)
+        d_rho.append(radial + rho * (k * dstep)[:, None] * tangent)
+    return np.vstack(d_rho), np.vstack(d_phi)
+
+
+def _chain_to_x(x: np.ndarray, formation: fm.Formation, dp: np.ndarray) -> np.ndarray:
+    """Gradient w.r.t. x from the gradient w.r.t. the slot positions ``dp`` ``(N, 3)``."""
+    j_rho, j_phi = _slot_jacobians(x, formation)
+    per_rho = np.einsum("ij,ij->i", dp, j_rho)
+    per_phi = np.einsum("ij,ij->i", dp, j_phi)
+    g = np.zeros(formation.dim)
+    start = 0
+    for q, layer in enumerate(formation.layers):
+        sl = slice(start, start + layer.size)
+        g[2 * q] = per_rho[sl].sum()
+        g[2 * q + 1] = per_phi[sl].sum()
+        start += layer.size
+    return g
+
+
+def _network_gdop_and_grad(
+    p: np.ndarray, target: np.ndarray, sigma: np.ndarray, problem: Problem, want_grad: bool
+) -> tuple[float, np.ndarray | None]:
+    """Network GDOP G of sensors ``p`` ``(N, 3)`` and ∂G/∂p ``(N, 3)``.
+
+    dG = −trace(F⁻² dF) / (2G); with A = F⁻², ∂G/∂S_i = ∂_d tr(A F_i(d)) / (2G) at
+    d = T − S_i (the minus of ∂d/∂S cancels the one of dG).
+    """
+    axis = problem.formation.basis[:, 2]
+    info = gdop.fisher_information(p, target, sigma, problem.error_model, axis)
+    g_val = gdop.gdop_from_information(info)
+    if not want_grad:
+        return g_val, None
+    if not math.isfinite(g_val):
+        return g_val, np.zeros_like(p)
+    inv = np.linalg.inv(info)
+    a_mat = inv @ inv
+    d = target - p
+    if problem.error_model == "isotropic":
+        r2 = np.einsum("ij,ij->i", d, d)
+        s2 = sigma**2
+        ad = d @ a_mat  # A symmetric
+        dad = np.einsum("ij,ij->i", ad, d)
+        tr_a = float(np.trace(a_mat))
+        # φ(d) = tr A /(σ² R²) − dᵀAd /(σ² R⁴)
+        grad_d = (
+            (-2.0 * tr_a / (s2 * r2**2))[:, None] * d
+            - (2.0 / (s2 * r2**2))[:, None] * ad
+            + (4.0 * dad / (s2 * r2**3))[:, None] * d
+        )
+    else:
+        grad_d = _azel_trace_grad(d, sigma, a_mat, axis)
+    return g_val, grad_d / (2.0 * g_val)
+
+
+def _azel_info_trace(d: np.ndarray, sigma: np.ndarray, a_mat: np.ndarray, n: np.ndarray):
+    """tr(A F_i(d)) of the azel model for each row of d (works on complex input)."""
+    along = d @ n
+    horiz = d - along[:, None] * n
+    rho = np.sqrt(np.sum(horiz * horiz, axis=1))
+    r2 = rho**2 + along**2
+    u_h = horiz / rho[:, None]
+    g_phi = np.cross(n, u_h) / rho[:, None]
+    g_theta = (rho[:, None] * n - along[:, None] * u_h) / r2[:, None]
+    q_phi = np.einsum("ij,jk,ik->i", g_phi, a_mat, g_phi)
+    q_theta = np.einsum("ij,jk,ik->i", g_theta, a_mat, g_theta)
+    return (q_phi + q_theta) / sigma**2
+
+
+def _azel_trace_grad(d: np.ndarray, sigma: np.ndarray, a_mat: np.ndarray, n: np.ndarray):
+    """∂_d tr(A F_i(d)) ``(N, 3)`` by complex-step differentiation (step 1e-20 · |d|)."""
+    out = np.empty_like(d)
+    scale = np.linalg.norm(d, axis=1)
+    h = 1e-20 * scale
+    for k in range(3):
+        dc = d.astype(complex)
+        dc[:, k] += 1j * h
+        out[:, k] = _azel_info_trace(dc, sigma, a_mat, n).imag / h
+    return out
+
+
+def _unit_costs(
+    p: np.ndarray,
+    target: np.ndarray,
+    sigma: np.ndarray,
+    units: np.ndarray,
+    problem: Problem,
+    want_grad: bool,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Unit GDOPs ``(U,)`` of the pairs ``units`` and the gradient of their sum w.r.t. p."""
+    if len(units) == 0:
+        return np.zeros(0), (np.zeros_like(p) if want_grad else None)
+    i, j = units[:, 0], units[:, 1]
+    di, dj = target - p[i], target - p[j]
+    w = np.cross(di, dj)
+    m = np.sqrt(np.einsum("ij,ij->i", w, w))
+    ri2 = np.einsum("ij,ij->i", di, di)
+    rj2 = np.einsum("ij,ij->i", dj, dj)
+    si2, sj2 = sigma[i] ** 2, sigma[j] ** 2
+    if problem.form == "exact":
+        # U = sqrt(σi² Ri² + σj² Rj²) · Ri Rj / |di × dj|
+        nn = si2 * ri2 + sj2 * rj2
+        ri, rj = np.sqrt(ri2), np.sqrt(rj2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cost = np.sqrt(nn) * ri * rj / m
+        if not want_grad:
+            return cost, None
+        dm_di = np.cross(dj, w) / m[:, None]
+        dm_dj = np.cross(w, di) / m[:, None]
+        dlog_di = (si2 / nn)[:, None] * di + di / ri2[:, None] - dm_di / m[:, None]
+        dlog_dj = (sj2 / nn)[:, None] * dj + dj / rj2[:, None] - dm_dj / m[:, None]
+    else:
+        # U* = l sqrt(σi² + σj²) / γ², γ = atan2(|di × dj|, di·dj)
+        c = np.einsum("ij,ij->i", di, dj)
+        gamma = np.arctan2(m, c)
+        coef = problem.formation.baseline_m * np.sqrt(si2 + sj2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cost = coef / gamma**2
+        if not want_grad:
+            return cost, None
+        denom = (m**2 + c**2)[:, None]
+        dg_di = (c[:, None] * np.cross(dj, w) / m[:, None] - m[:, None] * dj) / denom
+        dg_dj = (c[:, None] * np.cross(w, di) / m[:, None] - m[:, None] * di) / denom
+        dlog_di = -2.0 * dg_di / gamma[:, None]
+        dlog_dj = -2.0 * dg_dj / gamma[:, None]
+    # ∂U/∂S = −U ∂log U/∂d
+    dp = np.zeros_like(p)
+    np.add.at(dp, i, -cost[:, None] * dlog_di)
+    np.add.at(dp, j, -cost[:, None] * dlog_dj)
+    return cost, dp
