@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import itertools
 import math
 
 import pytest
@@ -70,7 +71,7 @@ def test_drops_are_independent_per_direction_with_the_right_rate() -> None:
     assert close(both, p * p)
     assert close(i_hears_j_only, p * (1 - p))  # asymmetric rounds do happen
     # and consecutive rounds are not correlated
-    runs = sum(a and b for a, b in zip(down_ij, down_ij[1:], strict=False))
+    runs = sum(a and b for a, b in itertools.pairwise(down_ij))
     assert abs(runs - (K - 1) * p * p) <= 5 * math.sqrt(K * p * p * (1 - p * p))
 
 

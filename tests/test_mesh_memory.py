@@ -134,8 +134,9 @@ def test_injected_bad_messages_are_counted_and_do_not_stop_delivery(
     net: MemoryNetwork, trio
 ) -> None:
     a, b, _ = trio
-    env, good = seal(mission="m", sender=1, kind="state", round=0, seq=10, body={"x": [1, 2]},
-                     key=KEY)  # fmt: skip
+    _, good = seal(
+        mission="m", sender=1, kind="state", round=0, seq=10, body={"x": [1, 2]}, key=KEY
+    )
     _, unsigned = seal(mission="m", sender=1, kind="state", round=0, seq=11, body={"x": [1, 2]})
     net.inject("parallax/m/state/1", b"\x00garbage")
     net.inject("parallax/m/state/1", good)

@@ -216,9 +216,14 @@ def test_with_a_key_a_missing_or_wrong_tag_is_forged() -> None:
     assert rejected(tampered, SPEC_KEYED) is Reason.FORGED
     # a tag made with another key is forged too
     _, other = seal(
-        mission="exp3", sender=2, kind="state", round=4, seq=9, body={"x": [1, 2, 3]},
+        mission="exp3",
+        sender=2,
+        kind="state",
+        round=4,
+        seq=9,
+        body={"x": [1, 2, 3]},
         key=b"another-key-of-16-bytes",
-    )  # fmt: skip
+    )
     assert rejected(other, SPEC_KEYED) is Reason.FORGED
 
 

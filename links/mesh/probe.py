@@ -65,8 +65,12 @@ class ProbeProcess:
         self.pid = self.proc.pid
         self._events: queue.Queue[dict[str, Any] | None] = queue.Queue()
         self._stderr: list[str] = []
-        threading.Thread(target=self._read_out, daemon=True).start()
-        threading.Thread(target=self._read_err, daemon=True).start()
+        self._readers = [
+            threading.Thread(target=self._read_out, daemon=True),
+            threading.Thread(target=self._read_err, daemon=True),
+        ]
+        for t in self._readers:
+            t.start()
 
     def _read_out(self) -> None:
         assert self.proc.stdout is not None
@@ -123,6 +127,11 @@ class ProbeProcess:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait(5.0)
+        for t in self._readers:  # they end at EOF, now that the child is gone
+            t.join(5.0)
+        for pipe in (self.proc.stdout, self.proc.stderr):
+            if pipe is not None:
+                pipe.close()
 
     def __enter__(self) -> ProbeProcess:
         return self
@@ -214,16 +223,24 @@ def run_peer(args: argparse.Namespace) -> int:
                 info[str(p)] = {"error": str(exc)}
         _emit({"event": "rounds_done", "id": me})
         if args.hold:
-            line = sys.stdin.readline()
-            expect = json.loads(line) if line.strip() else {}
-            deadline = time.monotonic() + args.hold_timeout
+            lines: queue.Queue[str] = queue.Queue()
+            threading.Thread(target=lambda: lines.put(sys.stdin.readline()), daemon=True).start()
+            expect: dict[str, int] | None = None
+            deadline = None
             beat = 0.0
-            while time.monotonic() < deadline:
+            while deadline is None or time.monotonic() < deadline:
                 if args.heartbeat > 0 and time.monotonic() >= beat:
                     bus.publish("status", final, {"holding": True})
                     beat = time.monotonic() + args.heartbeat
                 for env in bus.receive(0.05):
                     record(env)
+                if expect is None:
+                    try:
+                        line = lines.get_nowait()
+                    except queue.Empty:
+                        continue
+                    expect = json.loads(line) if line.strip() else {}
+                    deadline = time.monotonic() + args.hold_timeout
                 got = bus.rejections()
                 if all(got.get(r, 0) >= n for r, n in expect.items()):
                     break

@@ -67,7 +67,8 @@ def _check_endpoints(field: str, endpoints: Sequence[str], allow_non_loopback: b
 
 
 def _unset(conf: zenoh.Config, key: str) -> bool:
-    return json.loads(conf.get_json(key)) is None
+    """True if ``key`` still has Zenoh's default value (e.g. listen ``tcp/[::]:0``)."""
+    return json.loads(conf.get_json(key)) == json.loads(zenoh.Config().get_json(key))
 
 
 def zenoh_config(
@@ -183,9 +184,10 @@ class ZenohBus(Bus):
             for kind in PUBLISHED_KINDS:
                 self._publishers[kind] = s.declare_publisher(
                     keys.key(kind, me),
-                    congestion_control=zenoh.CongestionControl.BLOCK
-                    if kind == "commit"
-                    else zenoh.CongestionControl.DROP,
+                    # BLOCK, not DROP: under load DROP loses puts on loopback after ~1 ms
+                    # of a full queue, and a lost state is a graph the link model did not
+                    # choose (a Zenoh run must match the in-process simulation).
+                    congestion_control=zenoh.CongestionControl.BLOCK,
                     express=kind == "state",
                 )
             self._token = s.liveliness().declare_token(keys.alive(me))

@@ -1,0 +1,292 @@
+"""The Zenoh bus: the configuration builder, sessions in one process, and real node
+processes on loopback exchanging rounds, under a link model, and under attack."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from links.mesh.bus import MeshConfig
+from links.mesh.errors import MeshConfigError, MeshTimeoutError
+from links.mesh.linkmodel import SeededLinkModel
+from links.mesh.probe import ProbeProcess, free_loopback_port
+from links.mesh.zenoh_bus import ZenohBus, is_loopback_endpoint, zenoh_config
+
+KEY_HEX = "00112233445566778899aabbccddeeff"
+REASONS = (
+    "garbage",
+    "wrong_version",
+    "wrong_mission",
+    "non_member",
+    "bad_value",
+    "forged",
+    "replayed",
+    "dropped_by_link_model",
+)
+
+
+def get(conf: zenoh.Config, key: str) -> object:
+    return json.loads(conf.get_json(key))
+
+
+# -- configuration --------------------------------------------------------------------
+
+
+def test_default_config_is_loopback_peer_without_multicast() -> None:
+    conf = zenoh_config()
+    assert get(conf, "mode") == "peer"
+    assert get(conf, "scouting/multicast/enabled") is False
+    assert get(conf, "listen/endpoints") == ["tcp/127.0.0.1:0"]
+    assert get(conf, "connect/endpoints") == []
+    assert get(conf, "scouting/gossip/enabled") is True
+
+
+def test_config_takes_explicit_loopback_endpoints() -> None:
+    conf = zenoh_config(
+        listen=["tcp/127.0.0.1:7001"],
+        connect=["tcp/127.0.0.1:7002", "tcp/[::1]:7003"],
+        gossip=False,
+    )
+    assert get(conf, "listen/endpoints") == ["tcp/127.0.0.1:7001"]
+    assert get(conf, "connect/endpoints") == ["tcp/127.0.0.1:7002", "tcp/[::1]:7003"]
+    assert get(conf, "scouting/gossip/enabled") is False
+
+
+@pytest.mark.parametrize(
+    "endpoint",
+    ["tcp/0.0.0.0:0", "tcp/[::]:0", "tcp/192.168.1.5:7447", "tcp/localhost:7447", "udp/10.0.0.1:1"],
+)
+def test_non_loopback_endpoints_need_an_explicit_opt_in(endpoint: str) -> None:
+    assert not is_loopback_endpoint(endpoint)
+    with pytest.raises(MeshConfigError) as err:
+        zenoh_config(connect=[endpoint])
+    assert err.value.field == "connect[0]"
+    with pytest.raises(MeshConfigError):
+        zenoh_config(listen=[endpoint])
+    # the field: allowed when asked for (the config is only built, never opened here)
+    conf = zenoh_config(connect=[endpoint], allow_non_loopback=True)
+    assert get(conf, "connect/endpoints") == [endpoint]
+    assert get(conf, "scouting/multicast/enabled") is False
+
+
+@pytest.mark.parametrize("endpoint", ["127.0.0.1:7447", "tcp/127.0.0.1", "tcp/127.0.0.1:x", ""])
+def test_malformed_endpoints_are_refused(endpoint: str) -> None:
+    with pytest.raises(MeshConfigError):
+        zenoh_config(connect=[endpoint], allow_non_loopback=True)
+
+
+def test_config_file_is_taken_as_written_and_completed_with_safe_defaults(tmp_path: Path) -> None:
+    path = tmp_path / "field.json5"
+    path.write_text('{ connect: { endpoints: ["tcp/10.1.0.2:7447"] }, /* radio */ }')
+    conf = zenoh_config(config_file=path)
+    assert get(conf, "connect/endpoints") == ["tcp/10.1.0.2:7447"]
+    assert get(conf, "listen/endpoints") == ["tcp/127.0.0.1:0"]
+    assert get(conf, "scouting/multicast/enabled") is False
+    assert get(conf, "mode") == "peer"
+    path.write_text("{ scouting: { multicast: { enabled: true } } }")
+    assert get(zenoh_config(config_file=path), "scouting/multicast/enabled") is True
+    path.write_text("{ conect: {} }")  # misspelt: Zenoh refuses it
+    with pytest.raises(MeshConfigError):
+        zenoh_config(config_file=path)
+
+
+# -- sessions in this process ---------------------------------------------------------
+
+
+@pytest.fixture
+def pair() -> Iterator[tuple[ZenohBus, ZenohBus]]:
+    port = free_loopback_port()
+    members = frozenset({1, 2})
+    key = bytes.fromhex(KEY_HEX)
+    a = ZenohBus(
+        MeshConfig("zt", 1, members, dim=2, key=key),
+        zenoh_config(listen=[f"tcp/127.0.0.1:{port}"]),
+    )
+    try:
+        b = ZenohBus(
+            MeshConfig("zt", 2, members, dim=2, key=key),
+            zenoh_config(connect=[f"tcp/127.0.0.1:{port}"]),
+        )
+        try:
+            assert a.wait_for_peers({2}, 10.0) and b.wait_for_peers({1}, 10.0)
+            yield a, b
+        finally:
+            b.close()
+    finally:
+        a.close()
+
+
+def test_two_sessions_exchange_messages_but_never_hear_themselves(pair) -> None:
+    a, b = pair
+    sent = [a.publish("state", k, {"x": [k, 0.5]}) for k in range(5)]
+    got = []
+    while len(got) < 5 and (more := b.receive(5.0)):
+        got += more
+    assert got == sent
+    assert a.receive(0.2) == []  # own puts are not delivered back
+    assert a.inbox.stats().from_self == 0
+    b.publish("commit", 5, {"x": [1, 2], "digest": "abc"})
+    (c,) = a.receive(5.0)
+    assert (c.kind, c.sender, c.body["digest"]) == ("commit", 2, "abc")
+
+
+def test_info_queryable_and_liveliness_leave(pair) -> None:
+    a, b = pair
+    b.set_info({"id": 2, "vehicle": "udpin://127.0.0.1:14540"})
+    assert a.get_info(2, timeout=5.0) == {"id": 2, "vehicle": "udpin://127.0.0.1:14540"}
+    assert a.get_info(2, timeout=5.0)["id"] == 2  # a second answer is not a replay
+    assert a.rejections()["replayed"] == 0
+    with pytest.raises(MeshTimeoutError):
+        a.get_info(7, timeout=0.2)
+    b.close()
+    # the token disappears once the session is gone
+    for _ in range(100):
+        if 2 not in a.alive():
+            break
+        a.receive(0.05)
+    assert 2 not in a.alive()
+
+
+def test_raw_garbage_is_counted_by_the_receiver(pair) -> None:
+    a, b = pair
+    a.put_raw("parallax/zt/state/1", b"\x00\x01")
+    a.put_raw("parallax/zt/elsewhere", b"{}")
+    a.publish("state", 0, {"x": [0, 0]})  # sent after the garbage: arrives after it
+    assert [e.round for e in b.receive(5.0)] == [0]
+    assert b.rejections()["garbage"] == 2
+
+
+# -- separate node processes ------------------------------------------------------------
+
+
+@pytest.fixture
+def procs() -> Iterator[list[ProbeProcess]]:
+    started: list[ProbeProcess] = []
+    try:
+        yield started
+    finally:
+        for p in started:
+            p.stop()
+
+
+def spawn_mesh(
+    procs: list[ProbeProcess], ids: list[int], extra: list[str], *, mission: str
+) -> list[ProbeProcess]:
+    """Node ``ids[0]`` listens on a known port; the others listen on port 0 and connect
+    to it; gossip joins them into a full mesh."""
+    port = free_loopback_port()
+    members = ",".join(map(str, ids))
+    out = []
+    for i, node in enumerate(ids):
+        where = (
+            ["--listen", f"tcp/127.0.0.1:{port}"]
+            if i == 0
+            else ["--connect", f"tcp/127.0.0.1:{port}"]
+        )
+        p = ProbeProcess(
+            ["peer", "--mission", mission, "--id", str(node), "--members", members, *where, *extra]
+        )
+        procs.append(p)
+        out.append(p)
+    return out
+
+
+def test_four_node_processes_exchange_every_round(procs) -> None:
+    ids, rounds = [1, 2, 3, 4], 30
+    extra = ["--rounds", str(rounds), "--key-hex", KEY_HEX, "--hold"]
+    nodes = spawn_mesh(procs, ids, extra, mission="p4")
+    for n in nodes:  # --hold: stay until every node is done, so every info query finds
+        n.event("rounds_done", 60.0)  # its peer still running
+    for n in nodes:
+        n.send("{}")
+    reports = [n.event("report", 60.0) for n in nodes]
+    for rep in reports:
+        me = rep["id"]
+        others = [str(i) for i in ids if i != me]
+        assert rep["round_timeouts"] == 0
+        assert rep["heard"] == {o: list(range(rounds)) for o in others}
+        assert rep["x_errors"] == 0
+        assert rep["rejections"] == dict.fromkeys(REASONS, 0)
+        assert rep["sent"] == rounds + 1  # states + the final status
+        assert {o: rep["info"][o]["id"] for o in others} == {o: int(o) for o in others}
+    # every node came from its own process, with its own Zenoh session
+    assert len({r["zid"] for r in reports}) == 4
+    assert len({r["info"][o]["pid"] for r in reports for o in r["info"]}) == 4
+    for n in nodes:
+        assert n.wait(30.0) == 0
+
+
+def test_processes_apply_the_seeded_link_model_exactly(procs) -> None:
+    ids, rounds, seed, p = [1, 2, 3], 40, 11, 0.3
+    model = SeededLinkModel(seed, p)
+    extra = ["--rounds", str(rounds), "--seed", str(seed), "--p-drop", str(p)]
+    extra += ["--round-timeout", "1.0", "--hold"]
+    nodes = spawn_mesh(procs, ids, extra, mission="lm")
+    for n in nodes:
+        n.event("rounds_done", 60.0)
+    for n in nodes:
+        n.send("{}")
+    asymmetric = 0
+    for n in nodes:
+        rep = n.event("report", 30.0)
+        me = rep["id"]
+        dropped = 0
+        for s in ids:
+            if s == me:
+                continue
+            expected = [k for k in range(rounds) if model.accepts(s, me, k)]
+            assert rep["heard"][str(s)] == expected
+            # the final status (round `rounds`) goes through the model too
+            dropped += sum(not model.accepts(s, me, k) for k in range(rounds + 1))
+            asymmetric += sum(
+                model.accepts(s, me, k) != model.accepts(me, s, k) for k in range(rounds)
+            )
+        assert rep["rejections"]["dropped_by_link_model"] == dropped
+        assert rep["rejections"]["garbage"] == 0
+    assert asymmetric > 0  # the run did see one-way links
+
+
+def test_nodes_count_garbage_forged_and_replayed_messages_and_keep_going(procs) -> None:
+    ids, rounds = [1, 2, 3], 20
+    extra = ["--rounds", str(rounds), "--key-hex", KEY_HEX, "--hold", "--heartbeat", "0.1"]
+    nodes = spawn_mesh(procs, ids, extra, mission="adv")
+    for n in nodes:
+        n.event("ready", 60.0)
+    port_args = nodes[0].argv[nodes[0].argv.index("--listen") + 1]
+    argv = ["adversary", "--mission", "adv", "--id", "66", "--members", "1,2,3"]
+    adversary = ProbeProcess([*argv, "--connect", port_args])
+    procs.append(adversary)
+    shot = adversary.event("injected", 60.0)
+    assert shot["joined"]
+    assert sorted(shot["replayed_senders"]) == ids
+    injected = shot["injected"]
+    assert set(injected) == {
+        "garbage",
+        "wrong_version",
+        "wrong_mission",
+        "non_member",
+        "bad_value",
+        "forged",
+        "replayed",
+    }
+    expected = {}
+    for n, me in zip(nodes, ids, strict=True):
+        n.event("rounds_done", 60.0)
+        want = dict(injected)
+        want["replayed"] = sum(s != me for s in shot["replayed_senders"])
+        expected[me] = want
+        n.send(json.dumps(want))
+    for n, me in zip(nodes, ids, strict=True):
+        rep = n.event("report", 30.0)
+        got = {k: v for k, v in rep["rejections"].items() if v}
+        assert got == expected[me]
+        assert rep["heard"] == {str(o): list(range(rounds)) for o in ids if o != me}
+        assert rep["x_errors"] == 0
+    adversary.close_stdin()
+    assert adversary.wait(30.0) == 0
+    for n in nodes:
+        assert n.wait(30.0) == 0
