@@ -110,3 +110,23 @@ def test_probabilities_outside_zero_one_are_refused(p: float) -> None:
 def test_seed_must_be_an_int() -> None:
     with pytest.raises(TypeError):
         SeededLinkModel(1.5)  # type: ignore[arg-type]
+
+
+def test_base_graph_edges_are_undirected_and_exclusive() -> None:
+    m = SeededLinkModel(0, 0.0, edges=frozenset({(2, 1), (2, 3)}))
+    assert m.accepts(1, 2, 0) and m.accepts(2, 1, 0) and m.accepts(3, 2, 0)
+    assert not m.accepts(1, 3, 0) and not m.accepts(3, 1, 0)
+    assert m.graph([1, 2, 3], 0) == {(1, 2), (2, 1), (2, 3), (3, 2)}
+
+
+def test_importing_the_link_model_loads_no_transport() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from links.mesh import linkmodel; "
+        "bad = {'zenoh', 'threading', 'asyncio', 'socket', 'links.mesh.bus'} & set(sys.modules); "
+        "print(sorted(bad))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

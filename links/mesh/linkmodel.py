@@ -16,7 +16,8 @@ the same sequence of communication graphs::
 ``s → r`` is down with probability ``p`` in round ``k`` independently of ``r → s``: drops
 are asymmetric. ``p <= 0`` means always up, ``p >= 1`` always down.
 
-:meth:`SeededLinkModel.accepts` combines, in this order: a killed node (sender or
+:meth:`SeededLinkModel.accepts` combines, in this order: the base graph (a pair that is
+not an edge never delivers, when ``edges`` is given), a killed node (sender or
 receiver killed at round ``k_kill`` is silent and deaf for rounds ``k >= k_kill``), a
 scheduled outage (link down for rounds ``start <= k < stop``, one direction or both),
 then :func:`link_up` with the directed drop probability of ``s → r``.
@@ -101,6 +102,8 @@ class SeededLinkModel:
         p_drop_directed: ``{(sender, receiver): p}`` overrides, one direction each.
         outages: scheduled outages.
         kills: ``{node: round}``: the node is gone from that round on.
+        edges: the undirected base graph ``{(a, b), ...}`` (who can hear whom at all);
+            a pair not in it never delivers. None: every pair is a link.
     """
 
     seed: int
@@ -108,6 +111,7 @@ class SeededLinkModel:
     p_drop_directed: Mapping[tuple[int, int], float] = field(default_factory=dict)
     outages: tuple[Outage, ...] = ()
     kills: Mapping[int, int] = field(default_factory=dict)
+    edges: frozenset[tuple[int, int]] | None = None
 
     def __post_init__(self) -> None:
         if type(self.seed) is not int:
@@ -116,6 +120,9 @@ class SeededLinkModel:
             if not 0.0 <= p <= 1.0:
                 raise ValueError(f"drop probability {p!r} not in [0, 1]")
         object.__setattr__(self, "outages", tuple(self.outages))
+        if self.edges is not None:
+            pairs = frozenset((min(a, b), max(a, b)) for a, b in self.edges)
+            object.__setattr__(self, "edges", pairs)
 
     def drop_probability(self, sender: int, receiver: int) -> float:
         return self.p_drop_directed.get((sender, receiver), self.p_drop)
@@ -126,6 +133,10 @@ class SeededLinkModel:
         return kill is None or round < kill
 
     def accepts(self, sender: int, receiver: int, round: int) -> bool:
+        if self.edges is not None and (min(sender, receiver), max(sender, receiver)) not in (
+            self.edges
+        ):
+            return False
         if not (self.alive(sender, round) and self.alive(receiver, round)):
             return False
         if any(o.covers(sender, receiver, round) for o in self.outages):
