@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from planner import formation as fm
-from planner.mayfly import minimize_mayfly
+from planner.mayfly import minimize_mayfly, solve_mayfly
+from planner.objectives import build_problem
 from planner.pso import (
     CONVERGED,
     MAX_EVALUATIONS,
@@ -17,7 +18,10 @@ from planner.pso import (
     TARGET_REACHED,
     Box,
     minimize_pso,
+    solve_pso,
 )
+from planner.reference import solve_reference
+from planner.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"
 ALGORITHMS = [minimize_pso, minimize_mayfly]
@@ -134,3 +138,25 @@ def test_box_difference_wraps_periodic_coordinates_only():
     np.testing.assert_allclose(box.clip(np.array([12.0, 3.5])), [10.0, 3.5 - 2.0 * math.pi])
     with pytest.raises(ValueError, match="lower"):
         Box.of([1.0], [0.0])
+
+
+@pytest.mark.parametrize("solver", [solve_pso, solve_mayfly], ids=lambda a: a.__name__)
+@pytest.mark.parametrize("name", ["paper-exp2", "paper-exp3"])
+def test_planning_paper_objective_reaches_the_closed_form_optimum(solver, name):
+    p = build_problem(load_scenario(SCENARIOS / f"{name}.toml"), objective="paper")
+    closed = fm.paper_optimum(p.formation, p.current_by_id)
+    res = solver(p, seed=0, max_iterations=400)
+    np.testing.assert_allclose(res.x[0::2], closed[0::2], rtol=1e-6)
+    assert res.cost == pytest.approx(p.global_cost(closed), rel=1e-9)
+    assert p.formation.constraint_set().contains(res.x)
+
+
+@pytest.mark.parametrize("solver", [solve_pso, solve_mayfly], ids=lambda a: a.__name__)
+def test_planning_crlb_reaches_the_reference_within_a_tenth_of_a_percent(solver):
+    p = build_problem(
+        load_scenario(SCENARIOS / "paper-exp3.toml"), objective="crlb", sigma_rad=0.02
+    )
+    ref = solve_reference(p)
+    res = solver(p, seed=1, max_iterations=400)
+    assert ref.cost * (1.0 - 1e-9) <= res.cost <= ref.cost * 1.001
+    assert p.gdop_m(res.x) == pytest.approx(ref.gdop_m, rel=1e-3)
