@@ -12,10 +12,12 @@ import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 import pytest
 
 PARALLAX = [sys.executable, "-m", "planner.cli"]
+SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"
 
 
 @contextmanager
@@ -149,3 +151,20 @@ def test_mock_vehicle_rejects_bad_arguments() -> None:
         check=False,
     )
     assert r.returncode == 2 and "listens" in r.stdout
+
+
+def test_check_json_of_a_shipped_scenario_uploads(tmp_path) -> None:
+    """The paper_optimum of `parallax check --json` serves as the plan until `parallax plan`."""
+    plan = tmp_path / "check.json"
+    r = subprocess.run(
+        [*PARALLAX, "check", str(SCENARIOS / "altitude-exp1.toml"), "--json", str(plan)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert r.returncode == 0, r.stderr
+    with mock_process("--listen", "udpin:127.0.0.1:0", "--autopilot", "ardupilot") as (url, _):
+        r = upload(url, plan, "--id", "6", "--altitude-frame", "amsl", *FAST)
+    assert r.returncode == 0, r.stderr
+    assert "MAV_FRAME_GLOBAL " in r.stdout  # AMSL frame, as read back from ArduPilot
