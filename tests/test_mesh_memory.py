@@ -237,3 +237,31 @@ def test_mesh_config_is_validated(kw: dict[str, object]) -> None:
     base.update(kw)
     with pytest.raises(MeshConfigError):
         MeshConfig(**base)  # type: ignore[arg-type]
+
+
+def test_a_restarted_node_is_not_taken_for_a_replayer(net: MemoryNetwork, trio) -> None:
+    a, b, _ = trio
+    first = a.publish("state", 5, {"x": [0, 0]})
+    assert b.receive(0.5)
+    a.close()
+    time.sleep(0.002)  # the restart takes longer than a microsecond
+    a2 = net.attach(cfg(1))
+    try:
+        again = a2.publish("state", 0, {"x": [0, 0]})  # starts over at round 0
+        assert again.seq > first.seq
+        assert [e.seq for e in b.receive(0.5)] == [again.seq]
+        assert b.rejections()["replayed"] == 0
+    finally:
+        a2.close()
+
+
+def test_last_heard_tracks_each_peer(trio) -> None:
+    a, b, c = trio
+    t0 = time.monotonic()
+    a.publish("status", 0, {})
+    b.receive(0.5)
+    heard = b.last_heard()
+    assert set(heard) == {1} and heard[1] >= t0
+    c.publish("status", 0, {})
+    b.receive(0.5)
+    assert set(b.last_heard()) == {1, 3}

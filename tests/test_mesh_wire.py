@@ -272,3 +272,14 @@ def test_seq_counter_is_seeded_from_the_wall_clock() -> None:
 def test_an_integer_with_too_many_digits_is_garbage_not_a_crash() -> None:
     payload = raw().replace(b'"round": 4', b'"round": 1' + b"0" * 5000)
     assert rejected(payload) is Reason.GARBAGE
+
+
+@pytest.mark.parametrize("body", [{}, {"x": "123"}, {"x": 5}, {"x": [1, "a"]}, {"x": {"a": 1}}])
+def test_seal_needs_a_vector_for_state_and_commit(body: dict[str, object]) -> None:
+    for kind in ("state", "commit"):
+        with pytest.raises(WireError) as err:
+            seal(mission="exp3", sender=1, kind=kind, round=0, seq=0, body=body)
+        assert err.value.reason is Reason.BAD_VALUE
+    assert seal(mission="exp3", sender=1, kind="state", round=0, seq=0, body={"x": (1, 2)})[
+        0
+    ].x == [1.0, 2.0]

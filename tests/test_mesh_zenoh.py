@@ -98,7 +98,8 @@ def test_config_file_is_taken_as_written_and_completed_with_safe_defaults(tmp_pa
 
 
 @pytest.fixture
-def pair() -> Iterator[tuple[ZenohBus, ZenohBus]]:
+def pair() -> Iterator[tuple[ZenohBus, ZenohBus, str]]:
+    """Nodes 1 and 2 of mission "zt", connected; and node 1's listen endpoint."""
     port = free_loopback_port()
     members = frozenset({1, 2})
     key = bytes.fromhex(KEY_HEX)
@@ -113,7 +114,7 @@ def pair() -> Iterator[tuple[ZenohBus, ZenohBus]]:
         )
         try:
             assert a.wait_for_peers({2}, 10.0) and b.wait_for_peers({1}, 10.0)
-            yield a, b
+            yield a, b, f"tcp/127.0.0.1:{port}"
         finally:
             b.close()
     finally:
@@ -121,7 +122,7 @@ def pair() -> Iterator[tuple[ZenohBus, ZenohBus]]:
 
 
 def test_two_sessions_exchange_messages_but_never_hear_themselves(pair) -> None:
-    a, b = pair
+    a, b, _ = pair
     sent = [a.publish("state", k, {"x": [k, 0.5]}) for k in range(5)]
     got = []
     while len(got) < 5 and (more := b.receive(5.0)):
@@ -135,7 +136,7 @@ def test_two_sessions_exchange_messages_but_never_hear_themselves(pair) -> None:
 
 
 def test_info_queryable_and_liveliness_leave(pair) -> None:
-    a, b = pair
+    a, b, _ = pair
     b.set_info({"id": 2, "vehicle": "udpin://127.0.0.1:14540"})
     assert a.get_info(2, timeout=5.0) == {"id": 2, "vehicle": "udpin://127.0.0.1:14540"}
     assert a.get_info(2, timeout=5.0)["id"] == 2  # a second answer is not a replay
@@ -151,8 +152,29 @@ def test_info_queryable_and_liveliness_leave(pair) -> None:
     assert 2 not in a.alive()
 
 
+def test_an_observer_hears_everything_and_is_not_a_member(pair) -> None:
+    a, b, endpoint = pair
+    obs_cfg = MeshConfig("zt", 50, frozenset({1, 2}), key=bytes.fromhex(KEY_HEX), observer=True)
+    with ZenohBus(obs_cfg, zenoh_config(connect=[endpoint])) as obs:
+        assert obs.wait_for_peers({1, 2}, 10.0)
+        for _ in range(50):  # wait until both see the observer's subscriber
+            a.publish("status", 0, {"phase": "waiting"})
+            if obs.receive(0.1):
+                break
+        b.publish("status", 1, {"phase": "rounds"})
+        got = []
+        while not any(e.sender == 2 and e.round == 1 for e in got) and (more := obs.receive(5.0)):
+            got += more
+        assert any(e.sender == 2 and e.body == {"phase": "rounds"} for e in got)
+        replies = list(a._session.liveliness().get("parallax/zt/alive/*", timeout=2.0))
+        tokens = sorted(str(r.ok.key_expr) for r in replies if r.ok is not None)
+        assert tokens == ["parallax/zt/alive/1", "parallax/zt/alive/2"]  # none for the observer
+        with pytest.raises(MeshConfigError):
+            obs.publish("status", 0, {})
+
+
 def test_raw_garbage_is_counted_by_the_receiver(pair) -> None:
-    a, b = pair
+    a, b, _ = pair
     a.put_raw("parallax/zt/state/1", b"\x00\x01")
     a.put_raw("parallax/zt/elsewhere", b"{}")
     a.publish("state", 0, {"x": [0, 0]})  # sent after the garbage: arrives after it

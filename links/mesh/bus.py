@@ -220,6 +220,14 @@ class Bus(ABC):
                 self._lock.wait(left)
             return True
 
+    def last_heard(self) -> dict[int, float]:
+        """``{peer: time.monotonic()}`` of the last message accepted from each peer.
+
+        A node that has heard nothing from a member for its loss timeout can treat it as
+        lost even while its liveliness token still shows (a hung process, a one-way link).
+        """
+        return self.inbox.last_heard()
+
     def set_info(self, body: Mapping[str, Any]) -> None:
         """Set what this node answers to :meth:`get_info` (a JSON object, finite values)."""
         with self._lock:

@@ -62,6 +62,7 @@ class Inbox:
         self._rejections = dict.fromkeys((r.value for r in Reason), 0)
         self._accepted = self._overflowed = self._from_self = 0
         self._messages = self._bytes = 0
+        self._last_heard: dict[int, float] = {}
         self._closed = False
         self._waiters: set[tuple[asyncio.AbstractEventLoop, asyncio.Event]] = set()
 
@@ -93,6 +94,7 @@ class Inbox:
             raise WireError(Reason.REPLAYED, f"seq {env.seq} from {env.sender} not new")
         with self._cond:
             self._accepted += 1
+            self._last_heard[env.sender] = time.monotonic()
         return env
 
     def offer(self, payload: bytes, key_expr: str | None = None) -> Envelope | None:
@@ -162,6 +164,11 @@ class Inbox:
         """Rejected messages by reason (every :class:`Reason` value is a key)."""
         with self._cond:
             return dict(self._rejections)
+
+    def last_heard(self) -> dict[int, float]:
+        """``{sender: time.monotonic() of its last accepted message}``."""
+        with self._cond:
+            return dict(self._last_heard)
 
     def stats(self) -> InboxStats:
         with self._cond:

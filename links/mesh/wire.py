@@ -152,7 +152,13 @@ def seal(
         raise WireError(Reason.GARBAGE, f"unknown kind {kind!r}")
     body_dict = dict(body)
     if kind in VECTOR_KINDS:
-        body_dict["x"] = [float(v) for v in body_dict["x"]]
+        x = body_dict.get("x")
+        if isinstance(x, str | bytes | dict) or not hasattr(x, "__iter__"):
+            raise WireError(Reason.BAD_VALUE, f"{kind} body needs x, a sequence of numbers")
+        try:
+            body_dict["x"] = [float(v) for v in x]  # type: ignore[union-attr]
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise WireError(Reason.BAD_VALUE, f"x: {exc}") from None
     env = Envelope(mission, sender, kind, round, seq, body_dict)
     fields_ = env.fields()
     try:
