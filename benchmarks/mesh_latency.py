@@ -8,8 +8,13 @@ it can) for ``--duration`` s, and measures, for every message it receives, the o
 delay ``t_received - t_sent`` (one host, one clock), including validation, HMAC check and
 the inbox. Prints one line per K::
 
-    python benchmarks/mesh_latency.py                  # K = 3, 6, 10 at 50 Hz, then a flood
-    python benchmarks/mesh_latency.py --peers 4 --rate 0 --duration 2
+    python benchmarks/mesh_latency.py                  # K = 3, 6, 10 at 50 Hz, then a flood,
+                                                       # then lock-step rounds for K = 6, 19
+    python benchmarks/mesh_latency.py --peers 4 --rate 0 --duration 2 --lockstep
+
+The lock-step part starts K ``links.mesh.probe`` peers that publish a state, wait until
+they hold every other node's state of that round, and go on: a round's time there is
+what the transport costs DSSPA, before any numerics.
 """
 
 from __future__ import annotations
@@ -121,6 +126,41 @@ def run(peers: int, rate: float, duration: float, dim: int) -> dict[str, float]:
     }
 
 
+def lockstep(peers: int, rounds: int, dim: int) -> dict[str, float]:
+    """K probe processes (``links.mesh.probe``) run lock-step rounds, signed."""
+    from links.mesh.probe import ProbeProcess, free_loopback_port
+
+    port = free_loopback_port()
+    members = ",".join(str(i) for i in range(1, peers + 1))
+    procs: list[ProbeProcess] = []
+    t0 = time.monotonic()
+    try:
+        for i in range(1, peers + 1):
+            where = ["--listen" if i == 1 else "--connect", f"tcp/127.0.0.1:{port}"]
+            argv = ["peer", "--mission", "bench", "--id", str(i), "--members", members, *where]
+            argv += ["--rounds", str(rounds), "--dim", str(dim), "--key-hex", KEY.hex()]
+            procs.append(ProbeProcess([*argv, "--hold", "--join-timeout", "120"]))
+        ready = [p.event("ready", 180.0) for p in procs]
+        joined = time.monotonic() - t0
+        for p in procs:
+            p.event("rounds_done", 180.0)
+        for p in procs:
+            p.send("{}")
+        reps = [p.event("report", 60.0) for p in procs]
+    finally:
+        for p in procs:
+            p.stop()
+    complete = all(v == list(range(rounds)) for r in reps for v in r["heard"].values())
+    return {
+        "joined": all(r["joined"] for r in ready),
+        "start_to_all_joined_s": joined,
+        "round_ms": 1000 * max(r["elapsed_s"] for r in reps) / rounds,
+        "complete": complete,
+        "timeouts": sum(r["round_timeouts"] for r in reps),
+        "bytes_per_node_per_round": statistics.mean(r["bytes_sent"] for r in reps) / rounds,
+    }
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
@@ -130,6 +170,10 @@ def main() -> int:
     parser.add_argument("--rate", type=float, default=50.0, help="Hz per node; 0 = flood")
     parser.add_argument("--duration", type=float, default=3.0, help="seconds")
     parser.add_argument("--dim", type=int, default=57, help="length of x (19 UAVs x 3)")
+    parser.add_argument(
+        "--lockstep", type=int, nargs="*", default=None, help="K values for lock-step rounds"
+    )
+    parser.add_argument("--rounds", type=int, default=50, help="lock-step rounds")
     args = parser.parse_args()
     if args.worker:
         args.peers = args.peers[0]
@@ -150,6 +194,16 @@ def main() -> int:
             f"one-way median {r['median_ms']:.2f} ms  p95 {r['p95_ms']:.2f}  "
             f"p99 {r['p99_ms']:.2f}  max {r['max_ms']:.1f} ms  "
             f"(overflow {r['overflowed']}, rejected {r['rejections']})",
+            flush=True,
+        )
+    for k in args.lockstep if args.lockstep is not None else [6, 19]:
+        r = lockstep(k, args.rounds, args.dim)
+        print(
+            f"lock-step K={k:>2}: processes started to all joined "
+            f"{r['start_to_all_joined_s']:.2f} s, "
+            f"{args.rounds} rounds at {r['round_ms']:.1f} ms/round (slowest node), "
+            f"every message heard: {r['complete']}, round timeouts {r['timeouts']}, "
+            f"{r['bytes_per_node_per_round']:.0f} B sent per node per round",
             flush=True,
         )
     return 0
