@@ -1,12 +1,13 @@
 """The default configuration opens sockets to loopback only, and no multicast socket.
 
-A node process runs with the builder's defaults (listening on ``tcp/127.0.0.1:<port>``, a
-second one connecting to it) and holds its session open while this test reads the
-kernel's tables: every socket inode among ``/proc/<pid>/fd`` must be a TCP socket whose
-both ends are in 127.0.0.0/8 or ::1 (a listener's remote end is the unspecified address),
-a Unix socket or a netlink socket. Any UDP or raw socket fails the test (multicast
-scouting needs UDP), and the multicast groups of ``/proc/net/igmp`` and ``igmp6`` must not
-change while the nodes run (Zenoh's scouting group is 224.0.0.224).
+Node processes run with the builder's defaults (one listening on ``tcp/127.0.0.1:<port>``,
+two connecting to it and meeting each other through gossip) and hold their sessions open
+while this test reads the kernel's tables: every socket inode among ``/proc/<pid>/fd``
+must be a TCP socket whose both ends are in 127.0.0.0/8 or ::1 (a listener's remote end
+is the unspecified address), a Unix socket or a netlink socket. Any UDP or raw socket
+fails the test (multicast scouting needs UDP), and the multicast groups of
+``/proc/net/igmp`` and ``igmp6`` must not change while the nodes run (Zenoh's scouting
+group is 224.0.0.224).
 """
 
 from __future__ import annotations
@@ -163,31 +164,50 @@ def test_the_check_can_fail(udp_child: subprocess.Popen[str]) -> None:
         assert violations(os.getpid()) == []
 
 
+def tcp_sockets(pid: int) -> list[Sock]:
+    mine = socket_inodes(pid)
+    return [
+        s
+        for t in ("tcp", "tcp6")
+        for s in parse_table(t, Path(f"/proc/{pid}/net/{t}").read_text())
+        if s.inode in mine
+    ]
+
+
 def test_default_configuration_opens_only_loopback_tcp_and_no_multicast() -> None:
+    """Three nodes: 1 listens on a known port, 2 and 3 connect to it and find each other
+    through gossip, so the check also covers the addresses gossip advertises."""
     before = multicast_groups()
     port = free_loopback_port()
-    common = ["peer", "--mission", "sock", "--members", "1,2", "--rounds", "3", "--hold"]
+    common = ["peer", "--mission", "sock", "--members", "1,2,3", "--rounds", "3", "--hold"]
     with (
         ProbeProcess([*common, "--id", "1", "--listen", f"tcp/127.0.0.1:{port}"]) as a,
         ProbeProcess([*common, "--id", "2", "--connect", f"tcp/127.0.0.1:{port}"]) as b,
+        ProbeProcess([*common, "--id", "3", "--connect", f"tcp/127.0.0.1:{port}"]) as c,
     ):
-        for p in (a, b):
-            assert p.event("rounds_done", 60.0)["id"] in (1, 2)
-        # sessions are up and connected to each other: look at every socket they hold
-        for p in (a, b):
+        nodes = (a, b, c)
+        for p in nodes:
+            p.event("rounds_done", 60.0)
+        # sessions are up and meshed: look at every socket they hold
+        listeners = {}
+        for p in nodes:
             assert violations(p.pid) == [], p.argv
-            tcp = [
-                s
-                for t in ("tcp", "tcp6")
-                for s in parse_table(t, Path(f"/proc/{p.pid}/net/{t}").read_text())
-                if s.inode in socket_inodes(p.pid)
-            ]
-            assert tcp, "the node holds no TCP socket at all: nothing was checked"
+            tcp = tcp_sockets(p.pid)
+            (listen,) = [s for s in tcp if s.state == TCP_LISTEN]  # one listener each
+            listeners[p.pid] = listen.local
+            # its listener + a session with each of the two others (when 2 and 3 dial each
+            # other at the same moment, a second link between them may linger for a while)
+            assert len(tcp) >= 3
+        # 2 and 3 were told only about 1: their direct session came from gossip
+        b_ends = {s.remote for s in tcp_sockets(b.pid)} | {s.local for s in tcp_sockets(b.pid)}
+        c_ends = {s.remote for s in tcp_sockets(c.pid)} | {s.local for s in tcp_sockets(c.pid)}
+        assert listeners[c.pid] in b_ends or listeners[b.pid] in c_ends
         during = multicast_groups()
         assert not any(ZENOH_SCOUTING_GROUP in g for g in during)
         assert during == before
-        for p in (a, b):
+        for p in nodes:
             p.send("{}")
-        for p in (a, b):
+        for p in nodes:
             rep = p.event("report", 30.0)
-            assert rep["heard"] == {str(3 - rep["id"]): [0, 1, 2]}  # and they did talk
+            others = {str(i) for i in (1, 2, 3)} - {str(rep["id"])}
+            assert rep["heard"] == {o: [0, 1, 2] for o in others}  # and they did talk
