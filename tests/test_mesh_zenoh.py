@@ -312,3 +312,32 @@ def test_nodes_count_garbage_forged_and_replayed_messages_and_keep_going(procs) 
     assert adversary.wait(30.0) == 0
     for n in nodes:
         assert n.wait(30.0) == 0
+
+
+def test_a_busy_port_is_a_mesh_error_and_a_late_seed_is_still_joined() -> None:
+    import socket
+
+    from links.mesh.errors import MeshError
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        busy = s.getsockname()[1]
+        with pytest.raises(MeshError, match="cannot open the Zenoh session"):
+            ZenohBus(
+                MeshConfig("zt", 1, frozenset({1})), zenoh_config(listen=[f"tcp/127.0.0.1:{busy}"])
+            )
+    # a node may start before the peer it connects to: Zenoh keeps retrying
+    port = free_loopback_port()
+    members = frozenset({1, 2})
+    early = ZenohBus(MeshConfig("zt", 2, members), zenoh_config(connect=[f"tcp/127.0.0.1:{port}"]))
+    try:
+        seed = ZenohBus(
+            MeshConfig("zt", 1, members), zenoh_config(listen=[f"tcp/127.0.0.1:{port}"])
+        )
+        try:
+            assert early.wait_for_peers({1}, 20.0) and seed.wait_for_peers({2}, 20.0)
+        finally:
+            seed.close()
+    finally:
+        early.close()
