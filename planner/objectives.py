@@ -78,6 +78,10 @@ class Problem:
     current_by_id: dict[int, np.ndarray]
     x_init: np.ndarray = field(repr=False)
     owner_row: dict[int, int] = field(repr=False)
+    _geo: _Geometry = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_geo", _Geometry.of(self))
 
     # --- derived, cached -------------------------------------------------------------
 
@@ -96,14 +100,19 @@ class Problem:
 
     @property
     def constraints(self) -> fm.ConstraintSet:
-        return self.formation.constraint_set()
+        return self._geo.constraints
 
     def _row_sigma(self) -> np.ndarray:
         """σ of the owner of each slot row, ``(N,)``."""
-        sig = np.empty(self.n_uavs)
-        for uid, row in self.owner_row.items():
-            sig[row] = self.sigma_by_id[uid]
-        return sig
+        return self._geo.sigma
+
+    def project(self, x: np.ndarray) -> np.ndarray:
+        """Ω_X(x): radii clipped to their bounds, rotations wrapped to [−π, π]."""
+        g = self._geo
+        out = np.array(x, float)
+        out[0::2] = np.minimum(np.maximum(out[0::2], g.rho_lo), g.rho_hi)
+        out[1::2] = [math.remainder(v, _TWO_PI) for v in out[1::2]]
+        return out
 
     # --- positions ------------------------------------------------------------------
 
@@ -186,7 +195,7 @@ class Problem:
     ) -> tuple[float, np.ndarray | None]:
         x = np.asarray(x, float)
         t = np.asarray(target_enu, float)
-        p = fm.slot_positions(x, self.formation)
+        p, j_rho, j_phi = self._geo.slots(x, self.formation.baseline_m, want_grad)
         sig = self._row_sigma()
         row = self.owner_row[uav_id]
         dp = np.zeros_like(p) if want_grad else None
@@ -196,7 +205,7 @@ class Problem:
             if dp is not None and g_dp is not None:
                 dp += g_dp / self.n_uavs
         else:
-            units = _units_of_row(self.formation, row)
+            units = self._geo.units_of[row]
             costs, c_dp = _unit_costs(p, t, sig, units, self, want_grad)
             f = 0.5 * float(np.sum(costs))
             if dp is not None and c_dp is not None:
@@ -206,16 +215,16 @@ class Problem:
             f += self.transit_weight * float(diff @ diff)
             if dp is not None:
                 dp[row] += 2.0 * self.transit_weight * diff
-        if dp is None:
+        if dp is None or j_rho is None or j_phi is None:
             return f, None
-        return f, _chain_to_x(x, self.formation, dp)
+        return f, self._geo.chain(dp, j_rho, j_phi)
 
     def _global(
         self, x: np.ndarray, target_enu: np.ndarray | None, want_grad: bool
     ) -> tuple[float, np.ndarray | None]:
         x = np.asarray(x, float)
         t = self.formation.target_enu_m if target_enu is None else np.asarray(target_enu, float)
-        p = fm.slot_positions(x, self.formation)
+        p, j_rho, j_phi = self._geo.slots(x, self.formation.baseline_m, want_grad)
         sig = self._row_sigma()
         dp = np.zeros_like(p) if want_grad else None
         if self.objective == "crlb":
@@ -223,8 +232,7 @@ class Problem:
             if dp is not None and g_dp is not None:
                 dp += g_dp
         else:
-            units = np.array(fm.unit_pairs(self.formation), dtype=int).reshape(-1, 2)
-            costs, c_dp = _unit_costs(p, t, sig, units, self, want_grad)
+            costs, c_dp = _unit_costs(p, t, sig, self._geo.units, self, want_grad)
             f = float(np.sum(costs))
             if dp is not None and c_dp is not None:
                 dp += c_dp
@@ -236,9 +244,95 @@ class Problem:
             f += self.transit_weight * float(np.sum(diff * diff))
             if dp is not None:
                 dp[rows] += 2.0 * self.transit_weight * diff
-        if dp is None:
+        if dp is None or j_rho is None or j_phi is None:
             return f, None
-        return f, _chain_to_x(x, self.formation, dp)
+        return f, self._geo.chain(dp, j_rho, j_phi)
+
+
+_TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class _Geometry:
+    """Per-row constants of a problem, precomputed for fast vectorised evaluation."""
+
+    layer: np.ndarray  # (N,) layer of each slot row
+    k: np.ndarray  # (N,) index of the slot in its layer
+    centre: np.ndarray  # (N, 3) ring centre T + h_q n of the row's layer
+    e1: np.ndarray
+    e2: np.ndarray
+    multi: np.ndarray  # (Q+1,) layer has more than one UAV
+    sizes: np.ndarray  # (Q+1,)
+    rho_lo: np.ndarray
+    rho_hi: np.ndarray
+    sigma: np.ndarray  # (N,) σ of each row's owner
+    units: np.ndarray  # (U, 2) all unit pairs
+    units_of: dict[int, np.ndarray]  # row -> its unit pairs
+    constraints: fm.ConstraintSet
+
+    @staticmethod
+    def of(problem: Problem) -> _Geometry:
+        f = problem.formation
+        e1, e2, n = f.basis.T
+        layer = np.concatenate([np.full(lay.size, q) for q, lay in enumerate(f.layers)])
+        k = np.concatenate([np.arange(lay.size) for lay in f.layers])
+        centres = np.array([f.target_enu_m + lay.offset_m * n for lay in f.layers])
+        sig = np.empty(len(layer))
+        for uid, row in problem.owner_row.items():
+            sig[row] = problem.sigma_by_id[uid]
+        units = np.array(fm.unit_pairs(f), dtype=int).reshape(-1, 2)
+        units_of = {r: units[(units[:, 0] == r) | (units[:, 1] == r)] for r in range(len(layer))}
+        cs = f.constraint_set()
+        return _Geometry(
+            layer=layer,
+            k=k.astype(float),
+            centre=centres[layer],
+            e1=e1,
+            e2=e2,
+            multi=np.array([lay.size > 1 for lay in f.layers]),
+            sizes=np.array([lay.size for lay in f.layers]),
+            rho_lo=cs.rho_lo,
+            rho_hi=cs.rho_hi,
+            sigma=sig,
+            units=units,
+            units_of=units_of,
+            constraints=cs,
+        )
+
+    def slots(
+        self, x: np.ndarray, baseline_m: float, want_jac: bool
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """Slot positions ``(N, 3)`` and, if asked, ∂p/∂ρ and ∂p/∂φ of each row."""
+        rho = x[0::2]
+        phi = x[1::2]
+        ratio = np.minimum(1.0, baseline_m / (2.0 * rho))
+        if np.any(baseline_m / (2.0 * rho[self.multi]) > 1.0 + 1e-12):
+            fm.ring_step(float(np.min(rho[self.multi])), baseline_m)  # raises
+        step = np.where(self.multi, 2.0 * np.arcsin(ratio), 0.0)
+        r = rho[self.layer]
+        a = phi[self.layer] + step[self.layer] * self.k
+        ca, sa = np.cos(a), np.sin(a)
+        radial = ca[:, None] * self.e1 + sa[:, None] * self.e2
+        p = self.centre + r[:, None] * radial
+        if not want_jac:
+            return p, None, None
+        dstep = np.where(
+            self.multi, -(baseline_m / rho**2) / np.sqrt(np.maximum(1e-300, 1.0 - ratio**2)), 0.0
+        )
+        tangent = -sa[:, None] * self.e1 + ca[:, None] * self.e2
+        j_phi = r[:, None] * tangent
+        j_rho = radial + (r * self.k * dstep[self.layer])[:, None] * tangent
+        return p, j_rho, j_phi
+
+    def chain(self, dp: np.ndarray, j_rho: np.ndarray, j_phi: np.ndarray) -> np.ndarray:
+        """Gradient w.r.t. x from ∂/∂p ``(N, 3)``."""
+        per_rho = np.einsum("ij,ij->i", dp, j_rho)
+        per_phi = np.einsum("ij,ij->i", dp, j_phi)
+        nq = len(self.sizes)
+        g = np.empty(2 * nq)
+        g[0::2] = np.bincount(self.layer, per_rho, minlength=nq)
+        g[1::2] = np.bincount(self.layer, per_phi, minlength=nq)
+        return g
 
 
 # --- building -------------------------------------------------------------------------------
@@ -325,48 +419,6 @@ def build_problem(
 # --- geometry kernels -----------------------------------------------------------------------
 
 
-def _units_of_row(formation: fm.Formation, row: int) -> np.ndarray:
-    """The unit pairs ``(k, 2)`` (slot rows) that contain slot ``row``."""
-    return np.array([u for u in fm.unit_pairs(formation) if row in u], dtype=int).reshape(-1, 2)
-
-
-def _slot_jacobians(x: np.ndarray, formation: fm.Formation) -> tuple[np.ndarray, np.ndarray]:
-    """∂p_k/∂ρ_q and ∂p_k/∂φ_q of every slot row, each ``(N, 3)`` (q = the row's layer)."""
-    base = formation.baseline_m
-    e1, e2, _ = formation.basis.T
-    d_rho, d_phi = [], []
-    for q, layer in enumerate(formation.layers):
-        rho, phi = float(x[2 * q]), float(x[2 * q + 1])
-        k = np.arange(layer.size)
-        if layer.size > 1:
-            step = fm.ring_step(rho, base)
-            ratio = min(1.0, base / (2.0 * rho))
-            dstep = -(base / rho**2) / math.sqrt(max(1e-300, 1.0 - ratio**2))
-        else:
-            step, dstep = 0.0, 0.0
-        a = phi + step * k
-        radial = np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2
-        tangent = -np.sin(a)[:, None] * e1 + np.cos(a)[:, None] * e2
-        d_phi.append(rho * tangent)
-        d_rho.append(radial + rho * (k * dstep)[:, None] * tangent)
-    return np.vstack(d_rho), np.vstack(d_phi)
-
-
-def _chain_to_x(x: np.ndarray, formation: fm.Formation, dp: np.ndarray) -> np.ndarray:
-    """Gradient w.r.t. x from the gradient w.r.t. the slot positions ``dp`` ``(N, 3)``."""
-    j_rho, j_phi = _slot_jacobians(x, formation)
-    per_rho = np.einsum("ij,ij->i", dp, j_rho)
-    per_phi = np.einsum("ij,ij->i", dp, j_phi)
-    g = np.zeros(formation.dim)
-    start = 0
-    for q, layer in enumerate(formation.layers):
-        sl = slice(start, start + layer.size)
-        g[2 * q] = per_rho[sl].sum()
-        g[2 * q + 1] = per_phi[sl].sum()
-        start += layer.size
-    return g
-
-
 def _network_gdop_and_grad(
     p: np.ndarray, target: np.ndarray, sigma: np.ndarray, problem: Problem, want_grad: bool
 ) -> tuple[float, np.ndarray | None]:
@@ -376,18 +428,23 @@ def _network_gdop_and_grad(
     d = T − S_i (the minus of ∂d/∂S cancels the one of dG).
     """
     axis = problem.formation.basis[:, 2]
-    info = gdop.fisher_information(p, target, sigma, problem.error_model, axis)
-    g_val = gdop.gdop_from_information(info)
+    d = target - p
+    r2 = np.einsum("ij,ij->i", d, d)
+    s2 = sigma**2
+    if problem.error_model == "isotropic":
+        # F = Σ c_i (I − u_i u_iᵀ), c_i = 1/(σ_i² R_i²)
+        c = 1.0 / (s2 * r2)
+        info = np.eye(3) * c.sum() - np.einsum("i,ij,ik->jk", c / r2, d, d)
+    else:
+        info = gdop.fisher_information(p, target, sigma, problem.error_model, axis)
+    g_val = _gdop_of(info)
     if not want_grad:
         return g_val, None
     if not math.isfinite(g_val):
         return g_val, np.zeros_like(p)
     inv = np.linalg.inv(info)
     a_mat = inv @ inv
-    d = target - p
     if problem.error_model == "isotropic":
-        r2 = np.einsum("ij,ij->i", d, d)
-        s2 = sigma**2
         ad = d @ a_mat  # A symmetric
         dad = np.einsum("ij,ij->i", ad, d)
         tr_a = float(np.trace(a_mat))
@@ -400,6 +457,20 @@ def _network_gdop_and_grad(
     else:
         grad_d = _azel_trace_grad(d, sigma, a_mat, axis)
     return g_val, grad_d / (2.0 * g_val)
+
+
+def _gdop_of(info: np.ndarray) -> float:
+    """sqrt(trace(F⁻¹)), ``inf`` where F is singular (:func:`gdop.gdop_from_information`)."""
+    return gdop.gdop_from_information(info)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of ``(N, 3)`` arrays (faster than ``np.cross`` for small N)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
 
 
 def _azel_info_trace(d: np.ndarray, sigma: np.ndarray, a_mat: np.ndarray, n: np.ndarray):
@@ -441,7 +512,7 @@ def _unit_costs(
         return np.zeros(0), (np.zeros_like(p) if want_grad else None)
     i, j = units[:, 0], units[:, 1]
     di, dj = target - p[i], target - p[j]
-    w = np.cross(di, dj)
+    w = _cross(di, dj)
     m = np.sqrt(np.einsum("ij,ij->i", w, w))
     ri2 = np.einsum("ij,ij->i", di, di)
     rj2 = np.einsum("ij,ij->i", dj, dj)
@@ -454,8 +525,8 @@ def _unit_costs(
             cost = np.sqrt(nn) * ri * rj / m
         if not want_grad:
             return cost, None
-        dm_di = np.cross(dj, w) / m[:, None]
-        dm_dj = np.cross(w, di) / m[:, None]
+        dm_di = _cross(dj, w) / m[:, None]
+        dm_dj = _cross(w, di) / m[:, None]
         dlog_di = (si2 / nn)[:, None] * di + di / ri2[:, None] - dm_di / m[:, None]
         dlog_dj = (sj2 / nn)[:, None] * dj + dj / rj2[:, None] - dm_dj / m[:, None]
     else:
@@ -468,8 +539,8 @@ def _unit_costs(
         if not want_grad:
             return cost, None
         denom = (m**2 + c**2)[:, None]
-        dg_di = (c[:, None] * np.cross(dj, w) / m[:, None] - m[:, None] * dj) / denom
-        dg_dj = (c[:, None] * np.cross(w, di) / m[:, None] - m[:, None] * di) / denom
+        dg_di = (c[:, None] * _cross(dj, w) / m[:, None] - m[:, None] * dj) / denom
+        dg_dj = (c[:, None] * _cross(w, di) / m[:, None] - m[:, None] * di) / denom
         dlog_di = -2.0 * dg_di / gamma[:, None]
         dlog_dj = -2.0 * dg_dj / gamma[:, None]
     # ∂U/∂S = −U ∂log U/∂d

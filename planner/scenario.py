@@ -56,6 +56,7 @@ class DsspaSpec:
     patience: int = 10
     estimate_sigma_m: float = 0.0
     seed: int = 0
+    ack_window: int = 4
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,7 @@ class Outage:
     link: tuple[int, int]
     from_round: int
     to_round: int
+    directed: bool = False
 
 
 @dataclass(frozen=True)
@@ -434,6 +436,7 @@ def _dsspa(t: _Table | None) -> DsspaSpec:
         patience=t.get("patience", "int", DsspaSpec.patience, min=1),
         estimate_sigma_m=t.get("estimate_sigma_m", "float", 0.0, nonneg=True),
         seed=t.get("seed", "int", 0, min=0),
+        ack_window=t.get("ack_window", "int", DsspaSpec.ack_window, min=1),
     )
     t.done()
     return spec
@@ -464,8 +467,14 @@ def _comm(t: _Table | None, ids: set[int]) -> CommSpec | None:
         b = ot.get("to_round", "int", min=0)
         if b <= a:
             raise ScenarioError(ot.sub("to_round"), f"must be > from_round ({a}), got {b}")
+        directed = ot.data.get("directed", False)
+        ot.used.add("directed")
+        if not isinstance(directed, bool):
+            raise ScenarioError(
+                ot.sub("directed"), f"must be a boolean, got {_type_name(directed)}"
+            )
         ot.done()
-        outages.append(Outage((link[0], link[1]), a, b))
+        outages.append(Outage((link[0], link[1]), a, b, directed))
     failures = []
     for ft in t.tables("failures", required=False):
         uid = ft.get("uav", "int")

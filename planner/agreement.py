@@ -1,0 +1,130 @@
+"""Agreement on one committed plan, bit for bit (pure functions on small frozen values).
+
+Protocol (runs inside every DSSPA round, carried by the ``best`` field of each message):
+
+1. A node that has converged, and has not yet heard of any proposal, *proposes* its own
+   estimate, quantised canonically (:func:`quantise`: radii in integer micrometres,
+   wrapped rotations in integer nanoradians). A proposal is fixed once made.
+2. Every node keeps as ``best`` the proposal of the smallest proposer id it has seen (its
+   own or any message's ``best``) and forwards it in every message (flooding).
+3. A node *commits* ``best`` once it has stayed unchanged for ``hold`` rounds. With
+   ``hold = 2·D·W`` (D the diameter of the communication graph, W the window within which
+   every link delivers at least once) every proposal reaches every node within D·W
+   rounds, and no node proposes once a proposal has reached it, so every competing
+   proposal exists within D·W rounds of the first and has reached everyone D·W rounds
+   later: all nodes commit the same one, at most 3·D·W rounds after the first node
+   converged. A committed node that later sees a different ``best`` records a conflict
+   (never expected; tests assert it stays false).
+
+The committed plan is the dequantised integers, so it is identical on every node; its
+UAV positions keep every pair at least the minimum separation apart (checked before a node
+proposes, :func:`plan_is_separated`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner import formation as fm
+
+RHO_QUANTUM_M = 1e-6
+"""Radius quantum of a committed plan (1 µm)."""
+PHI_QUANTUM_RAD = 1e-9
+"""Rotation quantum of a committed plan (1 nrad)."""
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """A quantised plan and who proposed it. ``plan`` alternates ρ (µm) and φ (nrad) ints."""
+
+    proposer: int
+    plan: tuple[int, ...]
+
+    def x(self) -> np.ndarray:
+        return dequantise(self.plan)
+
+
+@dataclass(frozen=True)
+class AgreementState:
+    """One node's view of the agreement.
+
+    Attributes:
+        proposal: this node's own proposal, once made.
+        best: the smallest-id proposal seen so far.
+        best_since: round at which ``best`` last changed.
+        committed: the committed proposal, once committed.
+        commit_round: round of the commit.
+        conflict: a different ``best`` arrived after the commit (never expected).
+    """
+
+    proposal: Proposal | None = None
+    best: Proposal | None = None
+    best_since: int = -1
+    committed: Proposal | None = None
+    commit_round: int = -1
+    conflict: bool = False
+
+
+def quantise(x: np.ndarray) -> tuple[int, ...]:
+    """Canonical integer form of x: ρ → round(ρ / 1 µm), φ → round(wrap(φ) / 1 nrad)."""
+    x = np.asarray(x, float)
+    out: list[int] = []
+    for q in range(len(x) // 2):
+        out.append(round(float(x[2 * q]) / RHO_QUANTUM_M))
+        out.append(round(math.remainder(float(x[2 * q + 1]), 2.0 * math.pi) / PHI_QUANTUM_RAD))
+    return tuple(out)
+
+
+def dequantise(plan: tuple[int, ...]) -> np.ndarray:
+    """The decision vector of a quantised plan (exactly reproducible on every node)."""
+    x = np.empty(len(plan))
+    x[0::2] = np.array(plan[0::2], dtype=float) * RHO_QUANTUM_M
+    x[1::2] = np.array(plan[1::2], dtype=float) * PHI_QUANTUM_RAD
+    return x
+
+
+def plan_is_separated(
+    formation: fm.Formation,
+    current_by_id: dict[int, np.ndarray],
+    x: np.ndarray,
+    min_separation_m: float,
+) -> bool:
+    """True if the UAV positions of plan x keep every pair ≥ ``min_separation_m`` apart."""
+    pos = fm.order_slots_for_uavs(formation, x, current_by_id)
+    ids = tuple(sorted(pos))
+    d, _, _ = fm.min_separation(np.array([pos[i] for i in ids]))
+    return d >= min_separation_m
+
+
+def update(
+    state: AgreementState,
+    heard: list[Proposal],
+    own: Proposal | None,
+    round: int,
+    hold: int,
+) -> AgreementState:
+    """One round of the agreement.
+
+    Args:
+        state: the node's agreement state after the previous round.
+        heard: the ``best`` proposals of the messages absorbed this round.
+        own: this node's proposal if it may propose now (converged, plan separated), else
+            ``None``; ignored once the node has proposed or heard of a proposal.
+        round: the current round.
+        hold: rounds ``best`` must stay unchanged before committing.
+    """
+    proposal = state.proposal
+    if proposal is None and own is not None and state.best is None and not heard:
+        proposal = own
+    candidates = [p for p in (state.best, proposal, *heard) if p is not None]
+    best = min(candidates, key=lambda p: (p.proposer, p.plan)) if candidates else None
+    best_since = state.best_since if best == state.best else round
+    committed, commit_round, conflict = state.committed, state.commit_round, state.conflict
+    if committed is None and best is not None and round - best_since >= hold:
+        committed, commit_round = best, round
+    if committed is not None and best != committed:
+        conflict = True
+    return AgreementState(proposal, best, best_since, committed, commit_round, conflict)

@@ -1,0 +1,226 @@
+"""Communication graphs: the scenario's base graph and its variation round by round.
+
+The base graph (``[comm].edges``, undirected) says who can hear whom at all (radio range,
+the mesh's links). Round t's directed graph is the base graph's directed edges s → r that
+the link model delivers for the message that s stamps with round t:
+
+- independent drops: each direction of each link, each round, is down with probability
+  p (``[comm].drop_probability``), decided by the mesh's pure function
+  :func:`links.mesh.linkmodel.link_up` ``(seed, p, sender, receiver, round)``, so the
+  in-process simulation and a node on the Zenoh mesh see the same graphs;
+- scheduled outages (``[[comm.outages]]``): a link down for rounds
+  ``from_round ≤ t < to_round``, both directions, or only ``link[0] → link[1]`` with
+  ``directed = true``;
+- node failures (``[[comm.failures]]``): the node is silent and deaf from its round on.
+
+Assumption 1 (joint connectivity): for every block of W = ``[comm].window`` consecutive
+rounds, the union of the round graphs restricted to the nodes alive at the end of the
+block is strongly connected. :func:`check_joint_connectivity` verifies it over a horizon
+and raises :class:`~planner.errors.ScenarioError` naming the first bad block and the
+nodes that cannot be reached.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from links.mesh import linkmodel
+from planner.errors import ScenarioError
+from planner.scenario import CommSpec, Scenario
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """The time-varying graph of a mission (pure, deterministic).
+
+    Attributes:
+        nodes: node ids, sorted.
+        edges: undirected base edges ``(a, b)``, a < b.
+        model: the mesh's link model (drops, outages, kills).
+        window: W of Assumption 1.
+    """
+
+    nodes: tuple[int, ...]
+    edges: frozenset[tuple[int, int]]
+    model: linkmodel.SeededLinkModel
+    window: int = 10
+    _out: dict[int, tuple[int, ...]] = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        out: dict[int, list[int]] = {i: [] for i in self.nodes}
+        for a, b in sorted(self.edges):
+            out[a].append(b)
+            out[b].append(a)
+        self._out.update({i: tuple(sorted(v)) for i, v in out.items()})
+
+    def neighbours(self, node: int) -> tuple[int, ...]:
+        """Base-graph neighbours of ``node``."""
+        return self._out[node]
+
+    def alive(self, node: int, round: int) -> bool:
+        return self.model.alive(node, round)
+
+    def delivers(self, sender: int, receiver: int, round: int) -> bool:
+        """True if ``sender``'s message stamped ``round`` reaches ``receiver``."""
+        a, b = min(sender, receiver), max(sender, receiver)
+        return (a, b) in self.edges and self.model.accepts(sender, receiver, round)
+
+    def round_graph(self, round: int) -> frozenset[tuple[int, int]]:
+        """Directed edges ``(sender, receiver)`` that deliver the messages of ``round``."""
+        return frozenset(
+            (s, r) for s in self.nodes for r in self._out[s] if self.model.accepts(s, r, round)
+        )
+
+    def receivers(self, sender: int, round: int) -> tuple[int, ...]:
+        """Nodes that hear ``sender``'s message of ``round``, sorted."""
+        return tuple(r for r in self._out[sender] if self.model.accepts(sender, r, round))
+
+
+def base_edges(scenario: Scenario) -> frozenset[tuple[int, int]]:
+    """The scenario's undirected base edges; every pair when it has no ``[comm]`` table."""
+    if scenario.comm is None:
+        ids = sorted(scenario.uav_ids)
+        return frozenset((a, b) for i, a in enumerate(ids) for b in ids[i + 1 :])
+    return frozenset(scenario.comm.edges)
+
+
+def build_schedule(
+    scenario: Scenario,
+    *,
+    seed: int | None = None,
+    drop_probability: float | None = None,
+    extra_failures: Iterable[tuple[int, int]] = (),
+) -> Schedule:
+    """The :class:`Schedule` of a scenario; ``drop_probability`` overrides ``[comm]``'s.
+
+    ``seed`` defaults to ``[dsspa].seed``; ``extra_failures`` adds ``(uav, round)`` kills.
+    """
+    comm = scenario.comm or CommSpec(edges=tuple(sorted(base_edges(scenario))))
+    p = comm.drop_probability if drop_probability is None else float(drop_probability)
+    if not 0.0 <= p < 1.0:
+        raise ScenarioError("comm.drop_probability", f"must be in [0, 1), got {p}")
+    outages = tuple(
+        linkmodel.Outage(o.link[0], o.link[1], o.from_round, o.to_round, o.directed)
+        for o in comm.outages
+    )
+    kills = {f.uav: f.round for f in comm.failures}
+    for uav, rnd in extra_failures:
+        kills[uav] = min(rnd, kills.get(uav, rnd))
+    model = linkmodel.SeededLinkModel(
+        seed=scenario.dsspa.seed if seed is None else int(seed),
+        p_drop=p,
+        outages=outages,
+        kills=kills,
+    )
+    return Schedule(tuple(sorted(scenario.uav_ids)), base_edges(scenario), model, comm.window)
+
+
+# --- graph properties ---------------------------------------------------------------------
+
+
+def _reach(nodes: set[int], edges: Iterable[tuple[int, int]], start: int) -> set[int]:
+    adj: dict[int, list[int]] = {i: [] for i in nodes}
+    for s, r in edges:
+        if s in adj and r in adj:
+            adj[s].append(r)
+    seen = {start}
+    stack = [start]
+    while stack:
+        for r in adj[stack.pop()]:
+            if r not in seen:
+                seen.add(r)
+                stack.append(r)
+    return seen
+
+
+def strongly_connected(nodes: Iterable[int], edges: Iterable[tuple[int, int]]) -> bool:
+    """True if the directed graph on ``nodes`` is strongly connected."""
+    ns = set(nodes)
+    if len(ns) <= 1:
+        return True
+    es = list(edges)
+    start = min(ns)
+    fwd = _reach(ns, es, start)
+    back = _reach(ns, [(r, s) for s, r in es], start)
+    return fwd == ns and back == ns
+
+
+def unreachable(nodes: Iterable[int], edges: Iterable[tuple[int, int]]) -> list[int]:
+    """Nodes not reachable both ways from the smallest node (empty if strongly connected)."""
+    ns = set(nodes)
+    if len(ns) <= 1:
+        return []
+    es = list(edges)
+    start = min(ns)
+    both = _reach(ns, es, start) & _reach(ns, [(r, s) for s, r in es], start)
+    return sorted(ns - both)
+
+
+def diameter(nodes: Iterable[int], edges: Iterable[tuple[int, int]]) -> int:
+    """Hop diameter of the undirected graph on ``nodes``; raises if disconnected."""
+    ns = sorted(set(nodes))
+    adj: dict[int, set[int]] = {i: set() for i in ns}
+    for a, b in edges:
+        if a in adj and b in adj:
+            adj[a].add(b)
+            adj[b].add(a)
+    best = 0
+    for s in ns:
+        dist = {s: 0}
+        frontier = [s]
+        while frontier:
+            nxt = []
+            for u in frontier:
+                for v in adj[u]:
+                    if v not in dist:
+                        dist[v] = dist[u] + 1
+                        nxt.append(v)
+            frontier = nxt
+        if len(dist) != len(ns):
+            raise ScenarioError("comm.edges", f"the base graph is not connected (from {s})")
+        best = max(best, *dist.values())
+    return best
+
+
+def survivors(schedule: Schedule, round: int) -> tuple[int, ...]:
+    """Nodes alive at ``round``."""
+    return tuple(i for i in schedule.nodes if schedule.alive(i, round))
+
+
+def check_joint_connectivity(schedule: Schedule, rounds: int) -> None:
+    """Check Assumption 1 over rounds 0 .. ``rounds`` − 1, in blocks of ``schedule.window``.
+
+    Raises :class:`ScenarioError` (field ``comm``) if the surviving base graph is not
+    connected, or if in some block the union of the round graphs is not strongly
+    connected among the nodes alive at the block's end.
+    """
+    last = survivors(schedule, max(rounds - 1, 0))
+    bad = unreachable(last, [e for a, b in schedule.edges for e in ((a, b), (b, a))])
+    if bad:
+        raise ScenarioError(
+            "comm.edges",
+            f"the base graph among the surviving UAVs is not connected: {bad} cannot reach "
+            f"UAV {min(last)} (Assumption 1 cannot hold)",
+        )
+    w = schedule.window
+    for start in range(0, rounds, w):
+        stop = min(start + w, rounds)
+        alive = survivors(schedule, stop - 1)
+        union: set[tuple[int, int]] = set()
+        for t in range(start, stop):
+            union |= schedule.round_graph(t)
+        bad = unreachable(alive, union)
+        if bad:
+            raise ScenarioError(
+                "comm",
+                f"Assumption 1 fails: in rounds {start}..{stop - 1} (window {w}) the links "
+                f"that deliver do not connect UAVs {bad} with UAV {min(alive)} both ways; "
+                "add base edges, shorten outages, lower drop_probability or widen the window",
+            )
+
+
+def commit_hold(schedule: Schedule, rounds: int) -> int:
+    """The agreement's hold 2·D·W (D: base-graph diameter among the survivors at ``rounds``)."""
+    alive = survivors(schedule, max(rounds - 1, 0))
+    return 2 * schedule.window * max(1, diameter(alive, schedule.edges))

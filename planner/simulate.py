@@ -1,0 +1,338 @@
+"""In-process simulation: N node states through :func:`planner.dsspa.step` over a schedule.
+
+Round t: every node alive at t absorbs the round t − 1 messages that the schedule
+delivers to it (:meth:`planner.graphs.Schedule.delivers`, decided by the message's round),
+steps, and broadcasts. The run stops when every surviving node has committed, or at
+``max_rounds``. Nothing here reads clocks or writes anything; progress goes to an
+optional callback.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planner import agreement as ag
+from planner import dsspa, graphs
+from planner.objectives import Problem, build_problem
+from planner.scenario import Scenario
+
+SUCCESS = 0
+"""Every surviving node committed the same plan."""
+NOT_COMMITTED = 1
+"""``max_rounds`` was reached before every surviving node committed."""
+CONFLICT = 2
+"""Two nodes committed different plans (never expected; reported, not hidden)."""
+
+_MESSAGES = {
+    SUCCESS: "every surviving node committed the same plan",
+    NOT_COMMITTED: "round limit reached before every surviving node committed",
+    CONFLICT: "nodes committed different plans",
+}
+
+
+@dataclass(frozen=True)
+class Traces:
+    """Per-round records (row t = after round t). Node columns follow ``ids``.
+
+    Attributes:
+        ids: node ids (columns).
+        local_cost: f_i at node i's fused copy v_i with its own target estimate ``(R, N)``.
+        global_estimate: node i's estimate of the global cost: Σ_j f_j at its copy x_i with
+            its own target estimate ``(R, N)`` (NaN where not recorded / dead).
+        global_cost: the true global cost at node i's copy ``(R, N)``.
+        disagreement: max over nodes of :func:`planner.dsspa.distance` to the lowest alive
+            id's copy ``(R,)``.
+        converged: number of converged nodes ``(R,)``.
+        committed: number of committed nodes ``(R,)``.
+    """
+
+    ids: tuple[int, ...]
+    local_cost: np.ndarray
+    global_estimate: np.ndarray
+    global_cost: np.ndarray
+    disagreement: np.ndarray
+    converged: np.ndarray
+    committed: np.ndarray
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Outcome of :func:`simulate`.
+
+    Attributes:
+        status: :data:`SUCCESS`, :data:`NOT_COMMITTED` or :data:`CONFLICT`.
+        message: status in words.
+        rounds: rounds run.
+        x: the committed plan (dequantised) or ``None``.
+        plan: the committed quantised proposal or ``None``.
+        first_converged: first round at which some node converged (−1: none).
+        all_converged: first round at which every surviving node had converged (−1).
+        commit_round: round at which the last surviving node committed (−1).
+        alive: ids alive at the end.
+        states: final state of every node (dead ones frozen at their last round).
+        disagreement: max relative distance of a surviving node's estimate to ``x``
+            (to the lowest id's estimate if nothing was committed).
+        messages: messages delivered.
+        message_bytes: bytes of the JSON bodies delivered (``Message.to_body``),
+            only counted when ``count_bytes``.
+        traces: per-round records, or ``None`` when ``record`` is off.
+    """
+
+    status: int
+    message: str
+    rounds: int
+    x: np.ndarray | None
+    plan: ag.Proposal | None
+    first_converged: int
+    all_converged: int
+    commit_round: int
+    alive: tuple[int, ...]
+    states: dict[int, dsspa.NodeState]
+    disagreement: float
+    messages: int
+    message_bytes: int
+    traces: Traces | None = field(default=None, repr=False)
+
+    @property
+    def converged(self) -> bool:
+        return self.status == SUCCESS
+
+
+Progress = Callable[[int, int, int, float], None]
+"""progress(round, converged nodes, committed nodes, disagreement)."""
+
+
+def simulate(
+    problem: Problem,
+    schedule: graphs.Schedule,
+    config: dsspa.DsspaConfig,
+    /,
+    *,
+    max_rounds: int,
+    record: bool = True,
+    progress: Progress | None = None,
+    progress_every: int = 50,
+    x0_by_id: dict[int, np.ndarray] | None = None,
+    count_bytes: bool = False,
+) -> SimulationResult:
+    """Run every node's DSSPA step over the schedule until all survivors commit.
+
+    Args:
+        problem: the planning problem.
+        schedule: the time-varying communication graph.
+        config: shared DSSPA parameters.
+        max_rounds: round limit.
+        record: keep per-round :class:`Traces` (costs an extra global-cost evaluation per
+            node and round).
+        progress: callback, every ``progress_every`` rounds and at the end.
+        x0_by_id: initial copy of each node (default ``problem.x_init`` for all).
+        count_bytes: measure the JSON size of delivered messages.
+    """
+    ids = schedule.nodes
+    states = {
+        i: dsspa.init_state(problem, i, None if x0_by_id is None else x0_by_id[i]) for i in ids
+    }
+    outbox: dict[int, dsspa.Message] = {}
+    rec_local, rec_gest, rec_gtrue, rec_dis, rec_conv, rec_comm = [], [], [], [], [], []
+    col = {i: k for k, i in enumerate(ids)}
+    first_conv = all_conv = -1
+    delivered = nbytes = 0
+    rounds = 0
+    byte_cache: dict[tuple[int, int], int] = {}
+    for t in range(max_rounds):
+        rounds = t + 1
+        alive = [i for i in ids if schedule.alive(i, t)]
+        new_out: dict[int, dsspa.Message] = {}
+        loc = np.full(len(ids), math.nan)
+        for i in alive:
+            inbox = []
+            for j in schedule.neighbours(i):
+                m = outbox.get(j)
+                if m is not None and schedule.delivers(j, i, m.round):
+                    inbox.append(m)
+                    delivered += 1
+                    if count_bytes:
+                        key = (j, m.round)
+                        if key not in byte_cache:
+                            byte_cache[key] = len(_json(m))
+                        nbytes += byte_cache[key]
+            states[i], new_out[i] = dsspa.step(states[i], inbox, t, problem=problem, config=config)
+            loc[col[i]] = states[i].local_cost
+        outbox = new_out
+        n_conv = sum(states[i].converged for i in alive)
+        n_comm = sum(states[i].agreement.committed is not None for i in alive)
+        dis = _spread([states[i].x for i in alive])
+        if n_conv and first_conv < 0:
+            first_conv = t
+        if alive and n_conv == len(alive) and all_conv < 0:
+            all_conv = t
+        if record:
+            gest = np.full(len(ids), math.nan)
+            gtrue = np.full(len(ids), math.nan)
+            for i in alive:
+                target = dsspa.target_estimate(problem, config, i, t)
+                gest[col[i]] = problem.global_cost(states[i].x, target)
+                gtrue[col[i]] = problem.global_cost(states[i].x)
+            rec_local.append(loc)
+            rec_gest.append(gest)
+            rec_gtrue.append(gtrue)
+            rec_dis.append(dis)
+            rec_conv.append(n_conv)
+            rec_comm.append(n_comm)
+        if progress is not None and (t % progress_every == 0):
+            progress(t, n_conv, n_comm, dis)
+        if alive and n_comm == len(alive):
+            break
+    alive_end = tuple(i for i in ids if schedule.alive(i, rounds - 1))
+    commits = {i: states[i].agreement.committed for i in alive_end}
+    plans = {c for c in commits.values() if c is not None}
+    conflict = any(states[i].agreement.conflict for i in alive_end) or len(plans) > 1
+    if conflict:
+        status = CONFLICT
+    elif alive_end and all(c is not None for c in commits.values()):
+        status = SUCCESS
+    else:
+        status = NOT_COMMITTED
+    plan = next(iter(plans)) if len(plans) == 1 else None
+    x = None if plan is None else plan.x()
+    ref = x if x is not None else (states[alive_end[0]].x if alive_end else None)
+    disagreement = (
+        max(dsspa.distance(states[i].x, ref) for i in alive_end) if ref is not None else math.nan
+    )
+    commit_round = (
+        max(states[i].agreement.commit_round for i in alive_end) if status == SUCCESS else -1
+    )
+    if progress is not None:
+        progress(rounds - 1, sum(states[i].converged for i in alive_end), len(plans), disagreement)
+    traces = None
+    if record:
+        traces = Traces(
+            ids=ids,
+            local_cost=np.array(rec_local).reshape(-1, len(ids)),
+            global_estimate=np.array(rec_gest).reshape(-1, len(ids)),
+            global_cost=np.array(rec_gtrue).reshape(-1, len(ids)),
+            disagreement=np.array(rec_dis),
+            converged=np.array(rec_conv, dtype=int),
+            committed=np.array(rec_comm, dtype=int),
+        )
+    return SimulationResult(
+        status=status,
+        message=_MESSAGES[status],
+        rounds=rounds,
+        x=x,
+        plan=plan,
+        first_converged=first_conv,
+        all_converged=all_conv,
+        commit_round=commit_round,
+        alive=alive_end,
+        states=states,
+        disagreement=disagreement,
+        messages=delivered,
+        message_bytes=nbytes,
+        traces=traces,
+    )
+
+
+def _json(m: dsspa.Message) -> bytes:
+    return json.dumps(m.to_body(), separators=(",", ":")).encode()
+
+
+def _spread(xs: list[np.ndarray]) -> float:
+    if len(xs) < 2:
+        return 0.0
+    return max(dsspa.distance(x, xs[0]) for x in xs[1:])
+
+
+# --- from a scenario -------------------------------------------------------------------------
+
+
+def make_config(
+    scenario: Scenario,
+    problem: Problem,
+    schedule: graphs.Schedule,
+    *,
+    seed: int | None = None,
+    max_rounds: int | None = None,
+    alpha0: float | None = None,
+    tolerance: float | None = None,
+    patience: int | None = None,
+    hold_rounds: int | None = None,
+) -> dsspa.DsspaConfig:
+    """The shared :class:`~planner.dsspa.DsspaConfig` of a scenario (pure, same on every node)."""
+    spec = scenario.dsspa
+    rounds = spec.max_rounds if max_rounds is None else max_rounds
+    return dsspa.DsspaConfig(
+        alpha0=spec.alpha0 if alpha0 is None else alpha0,
+        tolerance=spec.tolerance if tolerance is None else tolerance,
+        patience=spec.patience if patience is None else patience,
+        estimate_sigma_m=spec.estimate_sigma_m,
+        seed=spec.seed if seed is None else int(seed),
+        ack_window=spec.ack_window,
+        hold_rounds=graphs.commit_hold(schedule, rounds) if hold_rounds is None else hold_rounds,
+        min_separation_m=scenario.min_separation_m,
+        precond=tuple(float(v) for v in dsspa.preconditioner(problem)),
+    )
+
+
+@dataclass(frozen=True)
+class Run:
+    """Everything :func:`run_scenario` built and got."""
+
+    problem: Problem
+    schedule: graphs.Schedule
+    config: dsspa.DsspaConfig
+    result: SimulationResult
+    max_rounds: int
+
+
+def run_scenario(
+    scenario: Scenario,
+    *,
+    objective: str | None = None,
+    form: str | None = None,
+    link_loss: float | None = None,
+    seed: int | None = None,
+    sigma_rad: float | None = None,
+    transit_weight: float | None = None,
+    max_rounds: int | None = None,
+    failures: Iterable[tuple[int, int]] = (),
+    record: bool = True,
+    check_connectivity: bool = True,
+    progress: Progress | None = None,
+    count_bytes: bool = False,
+) -> Run:
+    """Build problem, schedule and config from a scenario and simulate it.
+
+    ``link_loss`` overrides ``[comm].drop_probability``; ``seed`` overrides ``[dsspa].seed``
+    (links and target-estimate noise); ``failures`` adds ``(uav, round)`` node kills.
+    Raises :class:`~planner.errors.ScenarioError` if Assumption 1 cannot hold.
+    """
+    problem = build_problem(
+        scenario,
+        objective=objective,
+        form=form,
+        transit_weight=transit_weight,
+        sigma_rad=sigma_rad,
+    )
+    rounds = scenario.dsspa.max_rounds if max_rounds is None else max_rounds
+    schedule = graphs.build_schedule(
+        scenario, seed=seed, drop_probability=link_loss, extra_failures=failures
+    )
+    if check_connectivity:
+        graphs.check_joint_connectivity(schedule, rounds)
+    config = make_config(scenario, problem, schedule, seed=seed, max_rounds=rounds)
+    result = simulate(
+        problem,
+        schedule,
+        config,
+        max_rounds=rounds,
+        record=record,
+        progress=progress,
+        count_bytes=count_bytes,
+    )
+    return Run(problem, schedule, config, result, rounds)
