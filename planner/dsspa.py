@@ -1,4 +1,4 @@
-"""The DSSPA node step: one pure function shared by every runtime.
+"""The DSSPA node step: one pure function shared by every runtime (simulation, node).
 
 ``step(state, inbox, round, problem=..., config=...) -> (state, message)`` takes a node's
 state, the messages it heard this round and the round number, and returns its new state

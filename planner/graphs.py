@@ -25,7 +25,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
-from links.mesh import linkmodel
+from links.mesh.linkmodel import Outage, SeededLinkModel
 from planner.errors import ScenarioError
 from planner.scenario import CommSpec, Scenario
 
@@ -43,7 +43,7 @@ class Schedule:
 
     nodes: tuple[int, ...]
     edges: frozenset[tuple[int, int]]
-    model: linkmodel.SeededLinkModel
+    model: SeededLinkModel
     window: int = 10
     _out: dict[int, tuple[int, ...]] = field(default_factory=dict, repr=False, compare=False)
 
@@ -101,13 +101,12 @@ def build_schedule(
     if not 0.0 <= p < 1.0:
         raise ScenarioError("comm.drop_probability", f"must be in [0, 1), got {p}")
     outages = tuple(
-        linkmodel.Outage(o.link[0], o.link[1], o.from_round, o.to_round, o.directed)
-        for o in comm.outages
+        Outage(o.link[0], o.link[1], o.from_round, o.to_round, o.directed) for o in comm.outages
     )
     kills = {f.uav: f.round for f in comm.failures}
     for uav, rnd in extra_failures:
         kills[uav] = min(rnd, kills.get(uav, rnd))
-    model = linkmodel.SeededLinkModel(
+    model = SeededLinkModel(
         seed=scenario.dsspa.seed if seed is None else int(seed),
         p_drop=p,
         outages=outages,
