@@ -18,6 +18,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "planner.commands.plan",
     "planner.commands.upload",
     "planner.commands.mock_vehicle",
+    "planner.commands.experiments",
 )
 
 
