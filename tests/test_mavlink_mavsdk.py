@@ -123,3 +123,38 @@ def test_mavsdk_backend_no_vehicle_times_out() -> None:
         port = s.getsockname()[1]
     with pytest.raises(MavlinkTimeoutError, match="heartbeat"):
         MavsdkVehicle.connect(f"udpout://127.0.0.1:{port}", heartbeat_timeout_s=1.0)
+
+
+@pytest.mark.parametrize("fault", ["lose_requests", "lose_items"])
+def test_mavsdk_backend_survives_thirty_percent_loss(mock_vehicle, fault) -> None:
+    mock = mock_vehicle("udpin", persona=Persona.px4(), faults=Faults(**{fault: 0.3, "seed": 2}))
+    with MavsdkVehicle.connect(mock.mavsdk_url, heartbeat_timeout_s=5) as v:
+        upload_and_verify(v, items(8))
+    assert mock.autopilot.stats["requests_lost"] + mock.autopilot.stats["items_lost"] > 0
+
+
+def test_mavsdk_backend_silent_vehicle_times_out(mock_vehicle) -> None:
+    import time
+
+    mock = mock_vehicle("udpin", faults=Faults(no_answer=True))
+    with MavsdkVehicle.connect(mock.mavsdk_url, heartbeat_timeout_s=5) as v:
+        t0 = time.monotonic()
+        with pytest.raises(MavlinkTimeoutError, match="MAVSDK"):
+            v.upload_mission(items())
+    assert time.monotonic() - t0 < 15
+
+
+@pytest.mark.parametrize("persona", [Persona.px4(), Persona.ardupilot()], ids=["px4", "ardupilot"])
+def test_mavsdk_backend_start_flies(mock_vehicle, persona) -> None:
+    import time
+
+    mock = mock_vehicle("udpin", persona=persona, speed_h_mps=300.0, speed_v_mps=100.0)
+    with MavsdkVehicle.connect(mock.mavsdk_url, heartbeat_timeout_s=5) as v:
+        upload_and_verify(v, items(3))
+        v.start_mission()
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and mock.autopilot.flying:
+            time.sleep(0.05)
+    lat, lon, _ = mock.autopilot.position()
+    last = items(3)[-1]
+    assert (lat, lon) == pytest.approx((last.lat_deg, last.lon_deg), abs=2e-5)

@@ -6,6 +6,8 @@ simulated clock, so losses, NACKs and silence are deterministic and fast.
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from links.mavlink.autopilots import Autopilot, from_wire, to_wire
@@ -113,7 +115,11 @@ def test_ardupilot_gets_a_placeholder_at_seq0() -> None:
 
 
 @pytest.mark.parametrize("fault", ["lose_requests", "lose_items"])
-@pytest.mark.parametrize("persona", [Persona.px4(), Persona.ardupilot()], ids=["px4", "ardupilot"])
+@pytest.mark.parametrize(
+    "persona",
+    [Persona.px4(), Persona.ardupilot(), dataclasses.replace(Persona.px4(), rerequest_s=None)],
+    ids=["px4", "ardupilot", "never-re-asks"],
+)
 def test_thirty_percent_loss_is_recovered(fault: str, persona: Persona) -> None:
     faults = Faults(**{fault: 0.3, "seed": 7})
     wire = Wire(MockAutopilot(MockConfig(persona=persona, faults=faults)))
@@ -126,9 +132,11 @@ def test_thirty_percent_loss_is_recovered(fault: str, persona: Persona) -> None:
 
 
 def test_without_retries_the_same_loss_fails() -> None:
-    """The retries are what makes the loss test pass (it could fail)."""
+    """The client's retries are what makes the loss test pass (it could fail): against a
+    vehicle that never re-asks, the same losses without retries end in a timeout."""
     faults = Faults(lose_requests=0.3, seed=7)
-    wire = Wire(MockAutopilot(MockConfig(persona=Persona.px4(), faults=faults)))
+    never_re_asks = dataclasses.replace(Persona.px4(), rerequest_s=None)
+    wire = Wire(MockAutopilot(MockConfig(persona=never_re_asks, faults=faults)))
     with pytest.raises(MavlinkTimeoutError):
         upload(wire, mission(20), Timeouts(retries=0))
 
@@ -189,7 +197,11 @@ def test_premature_accept_is_a_protocol_error() -> None:
     t.start(0.0)
     ack = rx.parse_buffer(veh.mission_ack_encode(255, 190, M.MAV_MISSION_ACCEPTED, 0).pack(veh))[0]
     t.handle(ack, 0.01)
-    assert t.done and isinstance(t.error, MissionProtocolError)
+    assert not t.done  # before any request: a stale ACK of an earlier upload, ignored
+    req = rx.parse_buffer(veh.mission_request_int_encode(255, 190, 0, 0).pack(veh))[0]
+    t.handle(req, 0.02)
+    t.handle(ack, 0.03)
+    assert t.done and isinstance(t.error, MissionProtocolError)  # accepted after 1 of 3
 
 
 def test_messages_from_other_systems_are_ignored() -> None:

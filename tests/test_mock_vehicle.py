@@ -107,7 +107,7 @@ def test_ardupilot_asks_with_legacy_request_and_re_asks() -> None:
     assert ap.upload is None
 
 
-def test_px4_asks_with_request_int_and_does_not_re_ask() -> None:
+def test_px4_asks_with_request_int_and_re_asks_after_250_ms() -> None:
     ap = MockAutopilot(MockConfig(persona=Persona.px4()), now=0.0)
     gcs = mavutil.mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
     rx = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
@@ -115,7 +115,9 @@ def test_px4_asks_with_request_int_and_does_not_re_ask() -> None:
     assert [m.get_type() for m in ap.tick(0.0) if "REQUEST" in m.get_type()] == [
         "MISSION_REQUEST_INT"
     ]
-    assert [m for m in ap.tick(2.0) if "REQUEST" in m.get_type()] == []
+    assert [m for m in ap.tick(0.2) if "REQUEST" in m.get_type()] == []
+    again = [m for m in ap.tick(0.3) if "REQUEST" in m.get_type()]
+    assert [(m.get_type(), m.seq) for m in again] == [("MISSION_REQUEST_INT", 0)]
 
 
 def test_one_transfer_at_a_time() -> None:

@@ -29,6 +29,7 @@ from links.mavlink.autopilots import Autopilot, from_wire, to_wire
 from links.mavlink.codec import dialect
 from links.mavlink.errors import (
     BackendError,
+    CommandError,
     MavlinkConnectionError,
     MavlinkTimeoutError,
     MissionNackError,
@@ -118,10 +119,12 @@ def _from_sdk(item: Any) -> MissionItem:
     )
 
 
-def _mission_error(exc: Any, operation: str) -> Exception:
+def _mission_error(exc: Any, operation: str, elapsed_s: float = math.nan) -> Exception:
     name = getattr(getattr(exc, "result", None), "name", "UNKNOWN")
     if name == "TIMEOUT":
-        return MavlinkTimeoutError(f"the mission {operation} (MAVSDK)", math.nan, name)
+        return MavlinkTimeoutError(
+            f"the vehicle during the mission {operation} (MAVSDK)", elapsed_s
+        )
     if name in _RESULT_TO_MAV:
         value = _RESULT_TO_MAV[name]
         mav_name = _M.enums["MAV_MISSION_RESULT"][value].name
@@ -296,28 +299,44 @@ class MavsdkVehicle:
             # MAVSDK refuses a mission without exactly one current item (CURRENT_INVALID)
             wire_items[0] = replace(wire_items[0], current=1)
         wire = [_to_sdk(it) for it in wire_items]
+        t0 = time.monotonic()
         try:
             self._run(self._mission.upload_mission(wire))
         except MissionRawError as exc:
-            raise _mission_error(exc, "upload") from exc
+            raise _mission_error(exc, "upload", time.monotonic() - t0) from exc
 
     def download_mission(self) -> tuple[MissionItem, ...]:
         """Read back through ``mission_raw.download_mission`` (ArduPilot's home dropped)."""
         from mavsdk.plugins.mission_raw import MissionRawError
 
+        t0 = time.monotonic()
         try:
             raw = self._run(self._mission.download_mission())
         except MissionRawError as exc:
-            raise _mission_error(exc, "download") from exc
+            raise _mission_error(exc, "download", time.monotonic() - t0) from exc
         return from_wire([_from_sdk(it) for it in raw], self.info.autopilot)
 
     def start_mission(self, timeout_s: float = 5.0) -> None:
-        """``mission_raw.start_mission`` (MAVSDK sets the mode and starts)."""
+        """Arm (``action.arm``), then ``mission_raw.start_mission`` (MAVSDK sets the
+        autopilot's mission mode and, for ArduPilot, sends MAV_CMD_MISSION_START).
+
+        Raises:
+            CommandError: arming refused. MissionNackError/BackendError: start refused.
+        """
+        from mavsdk.asyncio.plugins.action import ActionAsync
+        from mavsdk.plugins.action import ActionError
         from mavsdk.plugins.mission_raw import MissionRawError
 
+        action = ActionAsync(self._system)
         try:
+            self._run(asyncio.wait_for(action.arm(), timeout_s))
             self._run(asyncio.wait_for(self._mission.start_mission(), timeout_s))
+        except ActionError as exc:
+            name = getattr(getattr(exc, "result", None), "name", "UNKNOWN")
+            raise CommandError("MAV_CMD_COMPONENT_ARM_DISARM (MAVSDK)", name) from exc
         except MissionRawError as exc:
             raise _mission_error(exc, "start") from exc
         except TimeoutError as exc:
             raise MavlinkTimeoutError("mission start (MAVSDK)", timeout_s) from exc
+        finally:
+            action.destroy()

@@ -14,8 +14,11 @@ Personas (:class:`Persona`) imitate what the link must cope with:
   whole centimetres; re-sends its request after ~1 s without an item and cancels an
   upload after ~8 s; one transfer at a time; reports position (0, 0) until its EKF
   origin is set (``position_fix_after_s``).
-- **PX4**: asks with ``MISSION_REQUEST_INT``; no home item; does not re-send requests
-  (the client's timers drive recovery).
+- **PX4**: asks with ``MISSION_REQUEST_INT``; no home item; re-sends its request after
+  250 ms without an item (PX4's mission manager retry timeout) and gives up after 5 s.
+
+``Persona(..., rerequest_s=None)`` makes a vehicle that never re-asks, so that only the
+client's timers can recover a loss (used to prove that they do).
 
 Faults (:class:`Faults`), drawn from a seeded RNG: lost requests (outgoing item requests
 during upload, incoming item requests during read-back), lost items (incoming items
@@ -58,7 +61,7 @@ class Persona:
 
     @classmethod
     def px4(cls) -> Persona:
-        return cls(Autopilot.PX4, False, False, False, None, 5.0, 0.0)
+        return cls(Autopilot.PX4, False, False, False, 0.25, 5.0, 0.0)
 
     @classmethod
     def named(cls, name: str) -> Persona:
@@ -176,6 +179,7 @@ class MockAutopilot:
         self.current = 0
         self.flying = False
         self.armed = False
+        self.custom_mode = 0
         self.intervals: dict[int, float] = {
             _M.MAVLINK_MSG_ID_HEARTBEAT: config.heartbeat_s,
             _M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: config.position_s,
@@ -406,20 +410,46 @@ class MockAutopilot:
             else:
                 first = int(msg.param1)
                 self.current = first if first > 0 else (1 if self.persona.home_at_seq0 else 0)
+                self.custom_mode = (
+                    self._ARDUPILOT_AUTO
+                    if self.persona.autopilot is Autopilot.ARDUPILOT
+                    else self._PX4_AUTO_MISSION
+                )
                 self.armed = True
                 self.flying = True
         elif cmd == _M.MAV_CMD_COMPONENT_ARM_DISARM:
             self.armed = bool(round(msg.param1))
-            if not self.armed:
-                self.flying = False
-        elif cmd in (_M.MAV_CMD_DO_SET_MODE, _M.MAV_CMD_DO_SET_MISSION_CURRENT):
-            if cmd == _M.MAV_CMD_DO_SET_MISSION_CURRENT:
-                self.current = int(msg.param1)
+            self.flying = self.armed and self.in_auto_mission and bool(self.user_items)
+        elif cmd == _M.MAV_CMD_DO_SET_MODE:
+            self._set_mode(msg)
+            self.flying = self.armed and self.in_auto_mission and bool(self.user_items)
+        elif cmd == _M.MAV_CMD_DO_SET_MISSION_CURRENT:
+            self.current = int(msg.param1)
         else:
             result = _M.MAV_RESULT_UNSUPPORTED
         self._now_msg(self.mav.command_ack_encode(cmd, result, 0, 0, gcs[0], gcs[1]), now)
         for m in follow:
             self._now_msg(m, now)
+
+    # Custom modes meaning "fly the mission": ArduPilot AUTO (3); PX4 main mode AUTO (4)
+    # with sub mode MISSION (4), packed as main << 16 | sub << 24.
+    _ARDUPILOT_AUTO = 3
+    _PX4_AUTO_MISSION = (4 << 16) | (4 << 24)
+
+    @property
+    def in_auto_mission(self) -> bool:
+        """True in the custom mode that flies the mission."""
+        if self.persona.autopilot is Autopilot.ARDUPILOT:
+            return self.custom_mode == self._ARDUPILOT_AUTO
+        return self.custom_mode == self._PX4_AUTO_MISSION
+
+    def _set_mode(self, msg: Message) -> None:
+        p2 = 0 if math.isnan(msg.param2) else int(msg.param2)
+        p3 = 0 if math.isnan(msg.param3) else int(msg.param3)
+        if self.persona.autopilot is Autopilot.ARDUPILOT:
+            self.custom_mode = p2
+        else:
+            self.custom_mode = (p2 << 16) | (p3 << 24)
 
     def _message_by_id(self, msg_id: int, now: float) -> Message | None:
         if msg_id == _M.MAVLINK_MSG_ID_HOME_POSITION:
@@ -445,7 +475,9 @@ class MockAutopilot:
             else _M.MAV_AUTOPILOT_PX4
         )
         status = _M.MAV_STATE_ACTIVE if self.flying else _M.MAV_STATE_STANDBY
-        return self.mav.heartbeat_encode(_M.MAV_TYPE_QUADROTOR, autopilot, base, 0, status)
+        return self.mav.heartbeat_encode(
+            _M.MAV_TYPE_QUADROTOR, autopilot, base, self.custom_mode, status
+        )
 
     def _global_position(self, now: float) -> Message:
         ms = int((now - self.t0) * 1000) & 0xFFFFFFFF

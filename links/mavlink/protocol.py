@@ -228,6 +228,8 @@ class UploadTransfer(_Transfer):
         if kind == "MISSION_ACK":
             if int(msg.type) != _M.MAV_MISSION_ACCEPTED:
                 return self._nack(msg)
+            if self.items and self.highest_requested < 0:
+                return []  # a stale ACK of an earlier transfer: this one has not begun
             if self.highest_requested != len(self.items) - 1:
                 self._finish(
                     MissionProtocolError(
