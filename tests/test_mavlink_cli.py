@@ -144,7 +144,7 @@ def test_mock_vehicle_rejects_bad_arguments() -> None:
     )
     assert r.returncode == 2 and "--lose-items" in r.stderr
     r = subprocess.run(
-        [*PARALLAX, "mock-vehicle", "--listen", "udpout:127.0.0.1:5"],
+        [*PARALLAX, "mock-vehicle", "--listen", "tcp:127.0.0.1:5"],
         capture_output=True,
         text=True,
         timeout=30,

@@ -197,3 +197,18 @@ def test_mission_start_flies_to_the_loiter(mock_vehicle, fast) -> None:
     assert pos.lon_deg == pytest.approx(8.546594, abs=1e-5)
     assert pos.relative_alt_m == pytest.approx(30.0, abs=0.5)
     assert mock.autopilot.current == 3  # holding at the loiter (ArduPilot numbering)
+
+
+def test_vehicle_that_sends_to_a_listening_gcs(fast) -> None:
+    """PX4 SITL's direction: the vehicle sends to UDP 14540+i, the GCS listens (udpin)."""
+    from links.mavlink.mock_autopilot import MockConfig
+    from links.mavlink.mock_vehicle import MockVehicle
+
+    port = _free_udp_port()
+    mock = MockVehicle(f"udpout:127.0.0.1:{port}", MockConfig(heartbeat_s=0.2)).start()
+    try:
+        assert mock.client_url == f"udpin:127.0.0.1:{port}"
+        with PymavlinkVehicle.connect(mock.client_url, heartbeat_timeout_s=3, timeouts=fast) as v:
+            upload_and_verify(v, items(4))
+    finally:
+        mock.stop()

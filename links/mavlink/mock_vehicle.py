@@ -2,7 +2,8 @@
 real socket.
 
 It listens on a pymavlink URL (``udpin:127.0.0.1:14550`` or ``tcpin:127.0.0.1:5760``;
-port 0 picks a free port, see :attr:`MockVehicle.client_url`) and speaks MAVLink 2 from
+port 0 picks a free port, see :attr:`MockVehicle.client_url`) — or, like PX4 SITL, sends
+to a GCS that listens (``udpout:127.0.0.1:14540``) — and speaks MAVLink 2 from
 component 1 (``MAV_COMP_ID_AUTOPILOT1``), which is what MAVSDK needs to find it. Over UDP
 it answers the address that last wrote to it; over TCP it accepts one GCS at a time.
 
@@ -47,8 +48,10 @@ class MockVehicle:
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         url = parse_url(listen) if isinstance(listen, str) else listen
-        if not url.listens:
-            raise UrlError(str(listen), "the mock vehicle listens: use udpin: or tcpin:")
+        if url.scheme not in ("udpin", "tcpin", "udpout"):
+            raise UrlError(
+                str(listen), "the mock vehicle listens (udpin:, tcpin:) or sends to a GCS (udpout:)"
+            )
         self.listen_url = url
         self.config = config or MockConfig()
         self.clock = clock
@@ -72,6 +75,9 @@ class MockVehicle:
             raise MavlinkConnectionError(
                 f"mock vehicle cannot listen on {self.listen_url}: {exc}"
             ) from exc
+        if self.listen_url.scheme == "udpout":
+            self.bound_url = self.listen_url  # we send to the GCS's port, as PX4 SITL does
+            return self
         sock = self._conn.listen if self.listen_url.scheme == "tcpin" else self._conn.port
         self.bound_url = self.listen_url.with_port(sock.getsockname()[1])
         return self
@@ -80,7 +86,7 @@ class MockVehicle:
     def client_url(self) -> str:
         """The pymavlink URL a GCS uses to reach this mock (``udpout:…`` or ``tcp:…``)."""
         u = self.bound_url
-        scheme = "udpout" if u.scheme == "udpin" else "tcp"
+        scheme = {"udpin": "udpout", "tcpin": "tcp", "udpout": "udpin"}[u.scheme]
         host = "127.0.0.1" if u.host in ("0.0.0.0", "") else u.host
         return f"{scheme}:{host}:{u.port}"
 

@@ -50,7 +50,12 @@ def _nack(text: str) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("mock-vehicle", help="run a mock MAVLink vehicle", description=__doc__)
-    p.add_argument("--listen", required=True, metavar="URL", help="udpin:HOST:PORT or tcpin:…")
+    p.add_argument(
+        "--listen",
+        required=True,
+        metavar="URL",
+        help="udpin:HOST:PORT or tcpin:HOST:PORT (or udpout:HOST:PORT to send to a listening GCS)",
+    )
     p.add_argument("--sysid", type=int, default=1, metavar="N")
     p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="px4")
     p.add_argument("--home", type=_home, default=(47.397742, 8.545594, 488.0), metavar="L,L,A")
