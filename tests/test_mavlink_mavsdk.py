@@ -158,3 +158,11 @@ def test_mavsdk_backend_start_flies(mock_vehicle, persona) -> None:
     lat, lon, _ = mock.autopilot.position()
     last = items(3)[-1]
     assert (lat, lon) == pytest.approx((last.lat_deg, last.lon_deg), abs=2e-5)
+
+
+def test_mavsdk_backend_target_system(mock_vehicle) -> None:
+    mock = mock_vehicle("udpin", sysid=5)
+    with MavsdkVehicle.connect(mock.mavsdk_url, target_system=5, heartbeat_timeout_s=5) as v:
+        assert v.info.system_id == 5
+    with pytest.raises(MavlinkTimeoutError, match="system 6"):
+        MavsdkVehicle.connect(mock.mavsdk_url, target_system=6, heartbeat_timeout_s=1.5)

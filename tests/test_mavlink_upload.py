@@ -212,3 +212,13 @@ def test_vehicle_that_sends_to_a_listening_gcs(fast) -> None:
             upload_and_verify(v, items(4))
     finally:
         mock.stop()
+
+
+def test_refused_tcp_connection_is_a_connection_error() -> None:
+    from links.mavlink.errors import MavlinkConnectionError
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # bound but not listening: connect is refused
+        with pytest.raises(MavlinkConnectionError, match="cannot open"):
+            PymavlinkVehicle.connect(f"tcp:127.0.0.1:{port}", heartbeat_timeout_s=0.5)

@@ -238,8 +238,11 @@ class PymavlinkVehicle:
         """
         end = self._clock() + timeout_s
         with contextlib.suppress(CommandError, MavlinkTimeoutError):
-            self.set_message_interval(
-                _M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, rate_hz, timeout_s=min(0.5, timeout_s)
+            self.command(
+                _M.MAV_CMD_SET_MESSAGE_INTERVAL,
+                (_M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 1e6 / rate_hz),
+                timeout_s=min(0.5, timeout_s / 4),
+                retries=0,
             )
         seen_invalid = 0
 
@@ -253,6 +256,11 @@ class PymavlinkVehicle:
             return True
 
         msg = self._wait("GLOBAL_POSITION_INT", max(0.0, end - self._clock()), accept)
+        if msg is None:
+            # one may have arrived while we waited for the COMMAND_ACK: pymavlink keeps it
+            last = self._conn.messages.get("GLOBAL_POSITION_INT")
+            if last is not None and accept(last):
+                msg = last
         if msg is None:
             detail = f"{seen_invalid} invalid (0, 0) positions seen" if seen_invalid else ""
             raise NoPositionError("a valid GLOBAL_POSITION_INT", timeout_s, detail)
