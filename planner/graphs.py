@@ -17,7 +17,9 @@ Assumption 1 (joint connectivity): for every block of W = ``[comm].window`` cons
 rounds, the union of the round graphs restricted to the nodes alive at the end of the
 block is strongly connected. :func:`check_joint_connectivity` verifies it over a horizon
 and raises :class:`~planner.errors.ScenarioError` naming the first bad block and the
-nodes that cannot be reached.
+nodes that cannot be reached. It also checks what DSSPA's acknowledged push-sum needs on
+top (:mod:`planner.dsspa`): in every block the links that delivered in *both* directions
+connect the survivors (a link that only ever works one way is never used for mass).
 """
 
 from __future__ import annotations
@@ -216,6 +218,16 @@ def check_joint_connectivity(schedule: Schedule, rounds: int) -> None:
                 f"Assumption 1 fails: in rounds {start}..{stop - 1} (window {w}) the links "
                 f"that deliver do not connect UAVs {bad} with UAV {min(alive)} both ways; "
                 "add base edges, shorten outages, lower drop_probability or widen the window",
+            )
+        two_way = [(a, b) for a, b in union if (b, a) in union]
+        bad = unreachable(alive, two_way)
+        if bad:
+            raise ScenarioError(
+                "comm",
+                f"in rounds {start}..{stop - 1} (window {w}) UAVs {bad} are joined to UAV "
+                f"{min(alive)} only by links that deliver in one direction: DSSPA sends mass "
+                "over a link only once the receiver has acknowledged it, so it needs links "
+                "that work both ways at least once per window",
             )
 
 
