@@ -16,7 +16,8 @@ Altitude frames:
 
 Plan files (JSON): ``parallax plan --json`` writes ``origin`` and top-level ``uavs``;
 ``parallax check --json`` writes ``origin`` and ``paper_optimum.uavs``. :func:`parse_plan`
-accepts both (top-level ``uavs`` first), strictly: every UAV entry has exactly the fields
+accepts both (top-level ``uavs`` first) and refuses a plan marked ``converged: false``,
+strictly: every UAV entry has exactly the fields
 ``id``, ``layer``, ``enu_m``, ``lat_deg``, ``lon_deg``, ``alt_m`` (metres AMSL),
 ``sigma_rad``, and its geodetic slot must agree with ``enu_m`` about ``origin`` (pymap3d).
 Errors are :class:`~planner.errors.ScenarioError` naming the field.
@@ -139,6 +140,10 @@ def parse_plan(data: Any) -> Plan:
     """
     if not isinstance(data, dict):
         raise ScenarioError("(plan)", f"expected a JSON object, got {type(data).__name__}")
+    if data.get("converged") is False:
+        raise ScenarioError(
+            "converged", "the plan was not committed (converged: false); refusing to fly it"
+        )
     if "origin" not in data:
         raise ScenarioError("origin", "missing")
     origin_d = _exact_keys(data["origin"], "origin", ORIGIN_FIELDS)

@@ -153,11 +153,12 @@ def test_mock_vehicle_rejects_bad_arguments() -> None:
     assert r.returncode == 2 and "listens" in r.stdout
 
 
-def test_check_json_of_a_shipped_scenario_uploads(tmp_path) -> None:
-    """The paper_optimum of `parallax check --json` serves as the plan until `parallax plan`."""
-    plan = tmp_path / "check.json"
+@pytest.mark.parametrize("command", ["check", "plan"])
+def test_plan_json_of_a_shipped_scenario_uploads(tmp_path, command) -> None:
+    """`parallax plan --json` (top-level uavs) and `parallax check --json` (paper_optimum)."""
+    plan = tmp_path / f"{command}.json"
     r = subprocess.run(
-        [*PARALLAX, "check", str(SCENARIOS / "altitude-exp1.toml"), "--json", str(plan)],
+        [*PARALLAX, command, str(SCENARIOS / "altitude-exp1.toml"), "--json", str(plan)],
         capture_output=True,
         text=True,
         timeout=120,

@@ -197,6 +197,14 @@ def test_bad_plan_fields_are_named(plan_uav, change, field) -> None:
     assert info.value.field == field
 
 
+def test_uncommitted_plan_is_refused(plan_uav) -> None:
+    doc = uav_doc(plan_uav)
+    assert parse_plan({**doc, "converged": True}).uavs
+    with pytest.raises(ScenarioError) as info:
+        parse_plan({**doc, "converged": False})
+    assert info.value.field == "converged"
+
+
 def test_missing_uav_and_bad_file(plan_uav, tmp_path) -> None:
     plan = parse_plan(uav_doc(plan_uav))
     with pytest.raises(ScenarioError, match="no UAV with id 9"):
