@@ -15,6 +15,8 @@ from planner.errors import PlannerError
 # Modules that register a subcommand, in the order ``parallax --help`` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
     "planner.commands.check",
+    "planner.commands.node",
+    "planner.commands.swarm",
     "planner.commands.plan",
     "planner.commands.upload",
     "planner.commands.mock_vehicle",

@@ -536,3 +536,63 @@ def build_formation(scenario: Scenario) -> fm.Formation:
             )
         layers.append(fm.Layer(q, spec.offset_m, ids, rho_lo, scenario.rho_hi_m))
     return fm.Formation(scenario.target_enu_m, basis, scenario.baseline_m, tuple(layers))
+
+
+# --- re-planning without lost members ---------------------------------------------------------
+
+
+def without_uavs(scenario: Scenario, lost: set[int] | frozenset[int]) -> Scenario:
+    """The scenario of the formation that remains when the UAVs in ``lost`` are gone.
+
+    Each lost UAV leaves its layer (a layer left empty is dropped), the communication graph
+    keeps the links among the survivors and, if that splits it, joins consecutive pieces
+    by the link between their smallest ids, so that the survivors can still agree.
+    Deterministic: every survivor computes the same scenario.
+    """
+    lost = frozenset(lost) & frozenset(scenario.uav_ids)
+    if not lost:
+        return scenario
+    formation = build_formation(scenario)
+    layers: list[LayerSpec] = []
+    for spec, layer in zip(scenario.layers, formation.layers, strict=True):
+        ids = tuple(i for i in layer.uav_ids if i not in lost)
+        if ids:
+            layers.append(LayerSpec(spec.offset_m, len(ids), ids))
+    survivors = tuple(u for u in scenario.uavs if u.id not in lost)
+    layer_of = {i: q for q, spec in enumerate(layers) for i in spec.uav_ids or ()}
+    uavs = tuple(
+        UavSpec(u.id, u.initial_enu_m, u.sigma_rad, layer_of[u.id], u.vehicle) for u in survivors
+    )
+    comm = scenario.comm
+    if comm is not None:
+        alive = sorted(u.id for u in survivors)
+        edges = {e for e in comm.edges if e[0] not in lost and e[1] not in lost}
+        edges |= _reconnect(alive, edges)
+        comm = CommSpec(
+            edges=tuple(sorted(edges)),
+            drop_probability=comm.drop_probability,
+            outages=tuple(o for o in comm.outages if not set(o.link) & lost),
+            failures=tuple(f for f in comm.failures if f.uav not in lost),
+            window=comm.window,
+        )
+    remaining = Scenario(
+        **{**scenario.__dict__, "layers": tuple(layers), "uavs": uavs, "comm": comm}
+    )
+    build_formation(remaining)
+    return remaining
+
+
+def _reconnect(nodes: list[int], edges: set[tuple[int, int]]) -> set[tuple[int, int]]:
+    """Edges joining the connected pieces of (nodes, edges), smallest ids first."""
+    parent = {i: i for i in nodes}
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for a, b in edges:
+        parent[find(a)] = find(b)
+    pieces = sorted({min(j for j in nodes if find(j) == find(i)) for i in nodes})
+    return {(pieces[k], pieces[k + 1]) for k in range(len(pieces) - 1)}

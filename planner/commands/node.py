@@ -1,0 +1,219 @@
+"""``parallax node``: run one UAV's planner node (see docs/node.md).
+
+    parallax node --scenario FILE --id N [--listen EP] [--connect EP ...] [--vehicle URL]
+    parallax node --config NODE.toml
+
+Exit status: 0 when the node committed a plan (and, with a vehicle, uploaded and verified
+its mission) and was then stopped by SIGINT/SIGTERM; 1 when it failed; 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import os
+import sys
+import tomllib
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from planner.errors import ScenarioError
+from planner.node import Node, NodeOptions
+from planner.scenario import Scenario, load_scenario
+
+if TYPE_CHECKING:
+    from links.mavlink.link import VehicleLink
+    from links.mesh.bus import Bus, MeshConfig
+
+KEY_ENV = "PARALLAX_MISSION_KEY"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "node",
+        help="run one UAV's onboard planner node",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--config", type=Path, metavar="NODE.toml", help="node configuration file")
+    p.add_argument("--scenario", type=Path, metavar="FILE", help="scenario TOML")
+    p.add_argument("--id", type=int, metavar="N", help="this UAV's id")
+    p.add_argument(
+        "--listen",
+        action="append",
+        metavar="EP",
+        help="Zenoh endpoint to listen on (default tcp/127.0.0.1:0); repeatable",
+    )
+    p.add_argument(
+        "--connect",
+        action="append",
+        metavar="EP",
+        help="Zenoh endpoint of another member; repeatable",
+    )
+    p.add_argument("--vehicle", metavar="URL", help="MAVLink URL of the autopilot")
+    p.add_argument("--backend", choices=("pymavlink", "mavsdk"))
+    p.add_argument("--altitude-frame", choices=("relative", "amsl"))
+    p.add_argument(
+        "--position",
+        dest="position_source",
+        choices=("scenario", "vehicle"),
+        help="plan from the scenario's positions or the vehicle's",
+    )
+    p.add_argument(
+        "--key-file",
+        type=Path,
+        metavar="FILE",
+        help=f"mission key as hex (≥ 32 digits); or set ${KEY_ENV}",
+    )
+    p.add_argument("--state-dir", type=Path, metavar="DIR")
+    p.add_argument("--objective", choices=("paper", "crlb"))
+    p.add_argument("--link-loss", type=float, metavar="P")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--join-timeout", dest="join_timeout_s", type=float, metavar="S")
+    p.add_argument("--round-timeout", dest="round_timeout_s", type=float, metavar="S")
+    p.add_argument("--peer-timeout", dest="peer_timeout_s", type=float, metavar="S")
+    p.add_argument("--max-rounds", type=int, metavar="N")
+    p.add_argument("--zenoh-config", dest="zenoh_config_file", type=Path, metavar="JSON5")
+    p.add_argument("--allow-non-loopback", action="store_true", default=None)
+    p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    p.set_defaults(func=run)
+
+
+_CONFIG_KEYS = {
+    "scenario": str,
+    "id": int,
+    "listen": list,
+    "connect": list,
+    "vehicle": str,
+    "backend": str,
+    "altitude_frame": str,
+    "position_source": str,
+    "key_file": str,
+    "state_dir": str,
+    "objective": str,
+    "link_loss": float,
+    "seed": int,
+    "join_timeout_s": float,
+    "round_timeout_s": float,
+    "peer_timeout_s": float,
+    "max_rounds": int,
+    "zenoh_config_file": str,
+    "allow_non_loopback": bool,
+}
+
+
+def read_node_config(path: Path) -> dict[str, Any]:
+    """A node configuration file: flat TOML with the keys of ``parallax node``'s options."""
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ScenarioError(str(path), f"cannot read node configuration: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(str(path), f"not valid TOML: {exc}") from None
+    out: dict[str, Any] = {}
+    for key, raw in data.items():
+        value = raw
+        kind = _CONFIG_KEYS.get(key)
+        if kind is None:
+            raise ScenarioError(key, "unknown key in the node configuration")
+        ok = isinstance(value, kind) and not (kind is int and isinstance(value, bool))
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value, ok = float(value), True
+        if not ok:
+            raise ScenarioError(key, f"must be {kind.__name__}, got {type(value).__name__}")
+        if kind is list and not all(isinstance(v, str) for v in value):
+            raise ScenarioError(key, "must be a list of endpoint strings")
+        out[key] = value
+    base = path.parent
+    for key in ("scenario", "key_file", "state_dir", "zenoh_config_file"):
+        if key in out:
+            out[key] = (base / out[key]).resolve()
+    return out
+
+
+def read_key(path: Path | None) -> bytes | None:
+    """The mission key from a file or the environment: hex text, at least 16 bytes."""
+    text = None
+    field = f"${KEY_ENV}"
+    if path is not None:
+        field = str(path)
+        try:
+            text = path.read_text(encoding="ascii").strip()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ScenarioError(field, f"cannot read the mission key: {exc}") from None
+    elif os.environ.get(KEY_ENV):
+        text = os.environ[KEY_ENV].strip()
+    if text is None:
+        return None
+    try:
+        key = bytes.fromhex(text)
+    except ValueError:
+        raise ScenarioError(field, "the mission key must be hexadecimal") from None
+    if len(key) < 16:
+        raise ScenarioError(field, f"the mission key must be ≥ 16 bytes, got {len(key)}")
+    return key
+
+
+def options_from_args(args: argparse.Namespace) -> tuple[Path, NodeOptions]:
+    merged: dict[str, Any] = read_node_config(args.config) if args.config else {}
+    for key in _CONFIG_KEYS:
+        value = getattr(args, key, None)
+        if value is not None:
+            merged[key] = value
+    if "scenario" not in merged:
+        raise ScenarioError("--scenario", "is required (or scenario in --config)")
+    if "id" not in merged:
+        raise ScenarioError("--id", "is required (or id in --config)")
+    key = read_key(Path(merged.pop("key_file")) if "key_file" in merged else None)
+    scenario_path = Path(merged.pop("scenario"))
+    node_id = merged.pop("id")
+    for k in ("listen", "connect"):
+        if k in merged:
+            merged[k] = tuple(merged[k])
+    for k in ("state_dir", "zenoh_config_file"):
+        if k in merged:
+            merged[k] = Path(merged[k])
+    for k in ("join_timeout_s", "round_timeout_s", "peer_timeout_s"):
+        if k in merged and not merged[k] > 0:
+            raise ScenarioError(k, f"must be > 0, got {merged[k]}")
+    if "link_loss" in merged and not 0.0 <= merged["link_loss"] < 1.0:
+        raise ScenarioError("link_loss", f"must be in [0, 1), got {merged['link_loss']}")
+    return scenario_path, NodeOptions(node_id=node_id, key=key, **merged)
+
+
+def run(args: argparse.Namespace) -> int:
+    scenario_path, options = options_from_args(args)
+    logging.basicConfig(
+        level=getattr(logging, args.log_level),
+        format=f"%(asctime)s uav{options.node_id} %(levelname)s %(message)s",
+        stream=sys.stderr,
+    )
+    scenario = load_scenario(scenario_path)
+    node = make_node(scenario, options)
+    return asyncio.run(node.run())
+
+
+def make_node(scenario: Scenario, options: NodeOptions) -> Node:
+    """A node wired to the real transports: a Zenoh peer session and, if given, MAVLink."""
+    from links.mesh.zenoh_bus import ZenohBus, zenoh_config
+
+    def bus_factory(config: MeshConfig) -> Bus:
+        zconf = zenoh_config(
+            listen=options.listen,
+            connect=options.connect,
+            allow_non_loopback=options.allow_non_loopback,
+            config_file=options.zenoh_config_file,
+        )
+        return ZenohBus(config, zconf)
+
+    vehicle_factory = None
+    if options.vehicle is not None:
+        from links.mavlink.backends import open_vehicle
+
+        def vehicle_factory() -> VehicleLink:
+            return open_vehicle(
+                options.vehicle, options.backend, heartbeat_timeout_s=options.join_timeout_s
+            )
+
+    return Node(scenario, options, bus_factory=bus_factory, vehicle_factory=vehicle_factory)

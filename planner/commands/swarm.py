@@ -1,0 +1,71 @@
+"""``parallax swarm SCENARIO``: the local formation demo (see docs/demo.md).
+
+Starts one planner node and one mock vehicle per UAV on loopback, shows the consensus
+live, prints a summary and exits 0 only when every vehicle's mission was read back and
+matched and every node committed the same plan.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import secrets
+import sys
+from pathlib import Path
+
+from planner.swarm import SwarmOptions, describe, run_swarm
+
+
+def _kill(text: str) -> tuple[int, float]:
+    try:
+        uid, after = text.split("@")
+        return int(uid), float(after)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: use ID@SECONDS, e.g. 7@0.5") from None
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "swarm", help="local formation demo: a node and a mock vehicle per UAV", description=__doc__
+    )
+    p.add_argument("scenario", type=Path, help="scenario TOML")
+    p.add_argument("--objective", choices=("paper", "crlb"))
+    p.add_argument("--link-loss", type=float, metavar="P", help="drop probability per link")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--key", action="store_true", help="sign messages with a fresh mission key")
+    p.add_argument("--backend", choices=("pymavlink", "mavsdk"), default="pymavlink")
+    p.add_argument("--autopilot", choices=("mixed", "ardupilot", "px4"), default="mixed")
+    p.add_argument("--timeout", type=float, default=180.0, metavar="S")
+    p.add_argument("--round-timeout", type=float, default=2.0, metavar="S")
+    p.add_argument(
+        "--kill",
+        type=_kill,
+        action="append",
+        default=[],
+        metavar="ID@S",
+        help="kill node ID S seconds after all joined (fault demo); repeatable",
+    )
+    p.add_argument("--workdir", type=Path, metavar="DIR", help="logs and stored plans here")
+    p.add_argument("--json", type=Path, metavar="FILE", help="write the summary as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    options = SwarmOptions(
+        objective=args.objective,
+        link_loss=args.link_loss,
+        seed=args.seed,
+        key_hex=secrets.token_hex(32) if args.key else None,
+        backend=args.backend,
+        autopilot=args.autopilot,
+        timeout_s=args.timeout,
+        workdir=args.workdir,
+        round_timeout_s=args.round_timeout,
+        kill=tuple(args.kill),
+    )
+    result = run_swarm(args.scenario, options, show=lambda line: print(line, file=sys.stderr))
+    print(describe(result))
+    if args.json:
+        args.json.write_text(json.dumps(result.to_json(), indent=2) + "\n", encoding="utf-8")
+        print(f"wrote {args.json}")
+    return 0 if result.ok else 1
