@@ -10,6 +10,7 @@ Modules, one concern each:
 - ``autopilots`` — ArduPilot's home item 0 and PX4's absence of it.
 - ``link`` — the ``VehicleLink`` interface, positions, ``upload_and_verify``.
 - ``vehicle`` — the pymavlink backend.
+- ``backends`` — choosing a backend per vehicle (``open_vehicle``).
 - ``mavsdk_backend`` — the MAVSDK-Python 4 backend (``mission_raw``).
 - ``mock_autopilot`` — the mock vehicle's behaviour and faults, no I/O.
 - ``mock_vehicle`` — the mock on a UDP or TCP socket.
