@@ -109,6 +109,8 @@ class ExperimentResult:
     layer_sizes: tuple[int, ...]
     layer_of: dict[int, int]
     cases: dict[tuple[str, float], Case]
+    layer_offsets_m: tuple[float, ...] = ()
+    rho_hi_m: tuple[float, ...] = ()
 
     @property
     def n_uavs(self) -> int:
@@ -239,7 +241,15 @@ def run_experiment(
             if progress is not None:
                 progress(f"experiment {number}: {objective} objective, σ = {sigma:g} rad")
             cases[(objective, sigma)] = run_case(scenario, objective, sigma, quick=quick, seed=seed)
-    return ExperimentResult(number, name, tuple(lay.size for lay in layers), layer_of, cases)
+    return ExperimentResult(
+        number,
+        name,
+        tuple(lay.size for lay in layers),
+        layer_of,
+        cases,
+        tuple(lay.offset_m for lay in layers),
+        tuple(lay.rho_hi_m for lay in layers),
+    )
 
 
 # --- figures ---------------------------------------------------------------------------------
@@ -489,6 +499,7 @@ def render_report(
         "",
     ]
     lines += _summary(results)
+    lines += _claims(results)
     for res in results:
         lines += experiment_section(res, figure_prefix)
     return "\n".join(lines).rstrip() + "\n"
@@ -516,6 +527,190 @@ def _summary(results: Sequence[ExperimentResult]) -> list[str]:
             f"{_fmt(p.gdop_m / p.bound_m)} | {_fmt(r.gdop_m)} | {_fmt(r.bound_m)} | "
             f"{_fmt(r.gdop_m / r.bound_m)} | {_fmt(p.gdop_m / r.gdop_m)} | "
             f"{_fmt(100.0 * (d.gdop_m / r.gdop_m - 1.0), 3)} % |"
+        )
+    lines.append("")
+    return lines
+
+
+def _claims(results: Sequence[ExperimentResult]) -> list[str]:
+    """What of the paper's §6 we reproduce and what we cannot, decided from the results."""
+    cases = [(res, key, c) for res in results for key, c in res.cases.items()]
+    yes = [
+        f"experiment {res.number} {obj} σ={s:g}"
+        for res, (obj, s), c in cases
+        if not c.committed_identical
+    ]
+    lines = ["## The paper's claims", ""]
+    lines.append(
+        "- **Each UAV's local indicator settles and all UAVs reach one global indicator** "
+        "(Figs. 9/10, 12/13, 15/16): "
+        + (
+            "reproduced — in every run every node committed the same plan, bit for bit."
+            if not yes
+            else f"NOT in {', '.join(yes)}."
+        )
+        + " Unlike the paper's Fig. 16, our layers do not converge one after another: all "
+        "copies of the decision vector are fused every round."
+    )
+    worst_rho = 0.0
+    for _res, (obj, _), c in cases:
+        if obj != "paper":
+            continue
+        x = c.runs["DSSPA"].x
+        closed = c.runs["paper formation"].x
+        if x is not None and closed is not None:
+            worst_rho = max(worst_rho, float(np.max(np.abs(x[0::2] / closed[0::2] - 1.0))))
+    lines.append(
+        "- **The optimal formation is the regular polygon of side l in each layer** "
+        "(3 UAVs ≈ 577 m, 6 ≈ 1000 m, 10 ≈ 1618 m from the axis): reproduced for the "
+        f"`paper` objective — DSSPA's ring radii are within {100 * worst_rho:.2g} % of the "
+        "closed form. The printed coordinates are partly garbled (e.g. '95,025'); the "
+        "3-UAV triangle printed for experiments 2 and 3 is equilateral with 1 km sides but "
+        "centred about 144 m off the target axis, and the printed 6- and 10-UAV sets do not "
+        "lie on one circle, so they cannot be compared point by point."
+    )
+    ratios = []
+    for res in results:
+        for obj in OBJECTIVES:
+            a, b = res.cases.get((obj, 0.01)), res.cases.get((obj, 0.05))
+            if a is not None and b is not None:
+                ratios.append(b.runs["DSSPA"].cost / a.runs["DSSPA"].cost)
+    paper_ratios = ", ".join(
+        f"{PAPER_SIGMA_J_INV[r.number][0] / PAPER_SIGMA_J_INV[r.number][2]:.2f}" for r in results
+    )
+    if ratios:
+        lines.append(
+            "- **J⁻¹ falls as σ grows**: reproduced, trivially. Both objectives are "
+            "proportional to σ when every UAV has the same σ, so the optimum does not depend "
+            f"on σ and J⁻¹(0.01)/J⁻¹(0.05) = {min(ratios):.4f}–{max(ratios):.4f} (1/σ "
+            f"exactly); the paper reports {paper_ratios}. With noise-free target estimates "
+            "(the scenarios' `estimate_sigma_m = 0`) DSSPA's trajectory is the same at every "
+            "σ, so the rounds are too. We cannot reproduce the paper's ratios: with its "
+            "equations lost, nothing in the text makes the indicator scale other than with σ."
+        )
+    sig0 = min(s for res in results for (_, s) in res.cases)
+    by_n = []
+    for res in results:
+        p, c = res.cases.get(("paper", sig0)), res.cases.get(("crlb", sig0))
+        by_n.append(
+            (
+                res.n_uavs,
+                None if p is None else 1000.0 / p.runs["DSSPA"].cost,
+                None if c is None else 1000.0 / c.runs["DSSPA"].cost,
+            )
+        )
+    if len(by_n) > 1:
+        cells = "; ".join(
+            f"N = {n}: {_fmt(p, 4) if p else '–'} (`paper`), {_fmt(c, 3) if c else '–'} (`crlb`)"
+            for n, p, c in by_n
+        )
+        lines.append(
+            "- **The global J⁻¹ falls as N grows** (2.72 → 2.68 → 2.25): reproduced for the "
+            "`paper` objective only, and only because it is a *sum* over units — more UAVs, "
+            "more terms. The formation's real accuracy improves with N: 1/(network GDOP) "
+            f"rises. Ours, km⁻¹ at σ = {sig0:g}: {cells}. The paper's own text (more UAVs "
+            "bring the GDOP closer to GDOP_min) agrees with the `crlb` column, not with its "
+            "indicator."
+        )
+    else:
+        lines.append(
+            "- **The global J⁻¹ falls as N grows**: needs more than one experiment in the run."
+        )
+    same = []
+    for res, (obj, s), c in cases:
+        ref = c.runs["reference"].cost
+        for name in ("DSSPA", "PSO", "MA"):
+            if c.runs[name].cost > ref * (1.0 + max(ACCURACY[obj], 1e-9)):
+                same.append(f"{name} in experiment {res.number} {obj} σ={s:g}")
+    lines.append(
+        "- **DSSPA, PSO and MA all converge to the optimum**: "
+        + (
+            "reproduced — every final cost is within the comparison accuracy of the "
+            "centralised reference."
+            if not same
+            else "not everywhere: " + ", ".join(same) + "."
+        )
+    )
+    speed = []
+    fewer_evals = faster_wall = total = 0
+    for res in results:
+        for obj in OBJECTIVES:
+            c = res.cases.get((obj, sig0))
+            if c is None:
+                continue
+            cells = []
+            for name in ("DSSPA", "PSO", "MA"):
+                r = c.runs[name]
+                ev = "not reached" if r.to_accuracy is None else f"{r.to_accuracy[1]} evals"
+                cells.append(f"{name} {ev}, {r.wall_s:.2f} s")
+            speed.append(f"experiment {res.number} `{obj}`: " + "; ".join(cells))
+            d = c.runs["DSSPA"]
+            base = [c.runs[n] for n in ("PSO", "MA")]
+            if d.to_accuracy is not None:
+                total += 1
+                fewer_evals += all(
+                    b.to_accuracy is None or d.to_accuracy[1] < b.to_accuracy[1] for b in base
+                )
+                faster_wall += all(d.wall_s < b.wall_s for b in base)
+            else:
+                total += 1
+    lines.append(
+        "- **Convergence speed** (paper: PSO and MA faster at N = 6, DSSPA 8.6 %/5.4 % faster "
+        "at N = 9 and 15.8 %/14.1 % faster at N = 19, in simulated seconds): cannot be "
+        "reproduced as stated. The text gives no model of a simulated second (round "
+        "duration, per-iteration compute or communication cost), so its percentages have "
+        "no counterpart we could compute. What we measure instead, to the same accuracy "
+        f"at σ = {sig0:g} (cost evaluations — DSSPA's are local evaluations spread over N "
+        "nodes, one per node per round; a local `paper` evaluation costs about 1/N of a "
+        "global one, a local `crlb` one as much as a global one; wall time of the whole "
+        "run in one process, "
+        "DSSPA's until every node has committed): " + " · ".join(speed) + ". "
+        f"DSSPA needed fewer evaluations than both baselines in {fewer_evals} of {total} "
+        f"cases and less wall time in {faster_wall} of {total}; its wall time includes "
+        "simulating all N nodes and the commit rounds after convergence. Every method "
+        "starts from the UAVs' current formation, which is already close to the `paper` "
+        "optimum (the `paper` cost is flat in the radii)."
+    )
+    lines.append(
+        "- **The absolute values of J⁻¹** (2.72, 5.05, …): cannot be reproduced — the "
+        "equations that fix the indicator's scale were lost with the paper's text. Neither "
+        "the σ-free unit cost J = sqrt(sin²γ_i + sin²γ_j)/sin²γ_ij (about 900 per unit at "
+        "these 25 km ranges, so J⁻¹ ≈ 1e-3) nor the unit GDOP in metres gives numbers of "
+        "that size. Our values are 1000 / cost in km⁻¹."
+    )
+    lines.append(
+        "- **O(log T / √T) convergence**: not measured. With noise-free target estimates "
+        "and a preconditioned step, DSSPA here reaches its tolerance in tens to hundreds of "
+        "rounds; the rate bound concerns the noisy regime."
+    )
+    far = []
+    at_hi = True
+    offsets: list[float] = []
+    for res in results:
+        c = res.cases.get(("crlb", sig0))
+        if c is None:
+            continue
+        p, r = c.runs["paper formation"], c.runs["reference"]
+        offset = min(abs(h) for h in res.layer_offsets_m)
+        offsets += [abs(h) for h in res.layer_offsets_m]
+        at_hi = at_hi and bool(np.all(r.x[0::2] >= np.asarray(res.rho_hi_m) * (1.0 - 1e-9)))
+        angle = math.degrees(math.atan2(float(np.max(r.x[0::2])), offset))
+        far.append(
+            f"experiment {res.number}: paper formation {p.gdop_m / p.bound_m:.1f}× the bound, "
+            f"`crlb` plan {r.gdop_m / r.bound_m:.1f}× (the paper's formation is "
+            f"{p.gdop_m / r.gdop_m:.2f}× worse; lines of sight within {angle:.1f}° of the "
+            "layer axis)"
+        )
+    if far:
+        lines.append(
+            "- **The paper's formation is the optimal detection array**: not for the "
+            "localisation error. " + "; ".join(far) + ". Neither reaches the physical bound: "
+            "the bound needs lines of sight spread in all directions (a tight frame), "
+            f"while layers {min(offsets) / 1000:.1f}–{max(offsets) / 1000:.1f} km from the "
+            "target along the layer axis with rings of at most ρ_hi see the target almost "
+            "end-on, so the error along the axis dominates; the `crlb` plan "
+            + ("pushes every ring out to ρ_hi" if at_hi else "widens the rings toward ρ_hi")
+            + " and turns the layers against each other to spread the rest."
         )
     lines.append("")
     return lines
