@@ -30,6 +30,7 @@ def observer_config(scenario: Scenario, key: bytes | None = None) -> MeshConfig:
         members=frozenset(scenario.uav_ids),
         key=key,
         observer=True,
+        vector_from=frozenset(),  # status is enough: skip decoding the consensus traffic
     )
 
 

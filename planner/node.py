@@ -445,6 +445,7 @@ class Node:
         self._finished_peers = set()
         last_heard = {j: self._clock() for j in epoch.members}
         neighbours = [j for j in epoch.schedule.neighbours(me) if j in epoch.members]
+        bus.listen_to(neighbours)
         committed_round = None
         t = 1
         while t < epoch.max_rounds:

@@ -265,3 +265,25 @@ def test_last_heard_tracks_each_peer(trio) -> None:
     c.publish("status", 0, {})
     b.receive(0.5)
     assert set(b.last_heard()) == {1, 3}
+
+
+def test_listen_to_filters_vector_messages_by_key_before_decoding(
+    trio: tuple[MemoryBus, MemoryBus, MemoryBus],
+) -> None:
+    a, b, c = trio
+    c.listen_to({1})  # node 3 hears node 1's consensus traffic, not node 2's
+    a.publish("state", 0, {"x": [1.0, 2.0]})
+    b.publish("state", 0, {"x": [3.0, 4.0]})
+    b.publish("status", 0, {"phase": "planning"})
+    got = c.receive(1.0)
+    deadline = time.monotonic() + 1.0
+    while len(got) < 2 and time.monotonic() < deadline:
+        got += c.receive(0.1)
+    assert sorted((e.sender, e.kind) for e in got) == [(1, "state"), (2, "status")]
+    stats = c.stats().inbox
+    assert stats.filtered == 1
+    assert sum(c.rejections().values()) == 0  # filtering is not a rejection
+    c.listen_to(None)
+    b.publish("state", 1, {"x": [5.0, 6.0]})
+    got = c.receive(1.0)
+    assert [(e.sender, e.round) for e in got] == [(2, 1)]

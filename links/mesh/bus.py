@@ -48,6 +48,11 @@ class MeshConfig:
         inbox_capacity: size of the drop-oldest receive ring.
         observer: join without taking part (a ground station): ``node_id`` need not be a
             member and :meth:`Bus.publish` is refused.
+        vector_from: senders whose ``state``/``commit`` messages this node wants (its
+            neighbours in the communication graph); others are dropped by their key
+            expression before any decoding and counted in ``InboxStats.filtered``, not
+            as rejections. None (default) wants every member's; an empty set none (a
+            ground station watching status only).
     """
 
     mission: str
@@ -58,6 +63,7 @@ class MeshConfig:
     link_model: LinkModel | None = None
     inbox_capacity: int = 1024
     observer: bool = False
+    vector_from: frozenset[int] | None = None
 
     def __post_init__(self) -> None:
         validate_mission(self.mission)
@@ -107,6 +113,8 @@ class Bus(ABC):
             config.node_id,
             link_model=config.link_model,
             capacity=config.inbox_capacity,
+            vector_from=config.vector_from,
+            keys=self.keys,
         )
         self._seq = SeqCounter()
         self._lock = threading.Condition()
@@ -248,6 +256,14 @@ class Bus(ABC):
             if env.kind == "info" and env.sender == peer:
                 return env.body
         raise MeshTimeoutError(f"no info from node {peer} within {timeout} s")
+
+    def listen_to(self, senders: Iterable[int] | None) -> None:
+        """Want ``state``/``commit`` messages only from ``senders`` from now on (None: all).
+
+        The others are dropped by key before decoding: a node hears its communication
+        graph's neighbours, not the whole mesh, and pays for decoding only theirs.
+        """
+        self.inbox.set_vector_from(None if senders is None else frozenset(senders))
 
     def rejections(self) -> dict[str, int]:
         """Rejected messages by reason; every reason is present (0 if none)."""

@@ -17,8 +17,9 @@ from collections import deque
 from dataclasses import dataclass
 
 from links.mesh.errors import Reason, WireError
+from links.mesh.keys import MissionKeys
 from links.mesh.linkmodel import LinkModel, PerfectLinks
-from links.mesh.wire import Envelope, ReplayGuard, WireSpec, decode
+from links.mesh.wire import VECTOR_KINDS, Envelope, ReplayGuard, WireSpec, decode
 
 
 @dataclass(frozen=True, slots=True)
@@ -30,6 +31,7 @@ class InboxStats:
     from_self: int
     messages_received: int
     bytes_received: int
+    filtered: int = 0
 
 
 class Inbox:
@@ -41,6 +43,9 @@ class Inbox:
             ignored).
         link_model: applied to every valid message; default :class:`PerfectLinks`.
         capacity: ring size; the oldest message is dropped when full.
+        vector_from: senders whose ``state``/``commit`` messages are wanted (None: all);
+            the others are dropped by key expression, before decoding (``filtered``).
+        keys: the mission's key expressions (needed with ``vector_from``).
     """
 
     def __init__(
@@ -50,6 +55,8 @@ class Inbox:
         *,
         link_model: LinkModel | None = None,
         capacity: int = 1024,
+        vector_from: frozenset[int] | None = None,
+        keys: MissionKeys | None = None,
     ) -> None:
         if capacity < 1:
             raise ValueError("capacity must be >= 1")
@@ -64,6 +71,9 @@ class Inbox:
         self._messages = self._bytes = 0
         self._last_heard: dict[int, float] = {}
         self._closed = False
+        self._vector_from = vector_from
+        self._keys = keys
+        self._filtered = 0
         self._waiters: set[tuple[asyncio.AbstractEventLoop, asyncio.Event]] = set()
 
     # -- transport side -------------------------------------------------------------
@@ -77,6 +87,10 @@ class Inbox:
         with self._cond:
             self._messages += 1
             self._bytes += len(payload)
+        if self._unwanted(key_expr):
+            with self._cond:
+                self._filtered += 1
+            raise WireError(Reason.DROPPED_BY_LINK_MODEL, "not a sender this node listens to")
         try:
             env = decode(payload, self._spec, key_expr=key_expr)
         except WireError as exc:
@@ -96,6 +110,24 @@ class Inbox:
             self._accepted += 1
             self._last_heard[env.sender] = time.monotonic()
         return env
+
+    def set_vector_from(self, senders: frozenset[int] | None) -> None:
+        """Change whose ``state``/``commit`` messages are wanted (see the constructor)."""
+        with self._cond:
+            self._vector_from = None if senders is None else frozenset(senders)
+
+    def _unwanted(self, key_expr: str | None) -> bool:
+        """A state/commit message from a sender outside ``vector_from`` (by its key alone).
+
+        Keys that do not parse are left to :func:`decode`, which counts them as garbage.
+        """
+        if self._vector_from is None or key_expr is None or self._keys is None:
+            return False
+        try:
+            kind, sender = self._keys.parse(key_expr)
+        except ValueError:
+            return False
+        return kind in VECTOR_KINDS and sender not in self._vector_from
 
     def offer(self, payload: bytes, key_expr: str | None = None) -> Envelope | None:
         """Validate and queue ``payload``; return the envelope, or None if rejected.
@@ -173,7 +205,12 @@ class Inbox:
     def stats(self) -> InboxStats:
         with self._cond:
             return InboxStats(
-                self._accepted, self._overflowed, self._from_self, self._messages, self._bytes
+                self._accepted,
+                self._overflowed,
+                self._from_self,
+                self._messages,
+                self._bytes,
+                self._filtered,
             )
 
     def close(self) -> None:
