@@ -7,13 +7,15 @@ Protocol (runs inside every DSSPA round, carried by the ``best`` field of each m
    wrapped rotations in integer nanoradians). A proposal is fixed once made.
 2. Every node keeps as ``best`` the proposal of the smallest proposer id it has seen (its
    own or any message's ``best``) and forwards it in every message (flooding).
-3. A node *commits* ``best`` once it has stayed unchanged for ``hold`` rounds. With
-   ``hold = 2·D·W`` (D the diameter of the communication graph, W the window within which
-   every link delivers at least once) every proposal reaches every node within D·W
+3. A node *commits* ``best`` once it has stayed unchanged for ``hold`` rounds and the
+   node has converged itself (or, if it has not, after 3·``hold`` rounds). With
+   ``hold = 2·D·h`` (D the diameter of the communication graph, h the number of rounds
+   within which every link delivers at least once: 1 without loss, else the window W;
+   :func:`planner.graphs.commit_hold`) every proposal reaches every node within D·h
    rounds, and no node proposes once a proposal has reached it, so every competing
-   proposal exists within D·W rounds of the first and has reached everyone D·W rounds
-   later: all nodes commit the same one, at most 3·D·W rounds after the first node
-   converged. A committed node that later sees a different ``best`` records a conflict
+   proposal exists within D·h rounds of the first and has reached everyone D·h rounds
+   later: all nodes commit the same one, at most D·h + 3·hold rounds after the first
+   node converged. A committed node that later sees a different ``best`` records a conflict
    (never expected; tests assert it stays false).
 
 The committed plan is the dequantised integers, so it is identical on every node; its
@@ -105,6 +107,8 @@ def update(
     own: Proposal | None,
     round: int,
     hold: int,
+    *,
+    converged: bool = True,
 ) -> AgreementState:
     """One round of the agreement.
 
@@ -115,6 +119,9 @@ def update(
             ``None``; ignored once the node has proposed or heard of a proposal.
         round: the current round.
         hold: rounds ``best`` must stay unchanged before committing.
+        converged: whether this node has converged; a node that has not waits up to
+            ``3·hold`` rounds (so that its own estimate is close to the plan it commits),
+            then commits anyway.
     """
     proposal = state.proposal
     if proposal is None and own is not None and state.best is None and not heard:
@@ -123,7 +130,12 @@ def update(
     best = min(candidates, key=lambda p: (p.proposer, p.plan)) if candidates else None
     best_since = state.best_since if best == state.best else round
     committed, commit_round, conflict = state.committed, state.commit_round, state.conflict
-    if committed is None and best is not None and round - best_since >= hold:
+    waited = round - best_since
+    if (
+        committed is None
+        and best is not None
+        and ((waited >= hold and converged) or waited >= 3 * hold)
+    ):
         committed, commit_round = best, round
     if committed is not None and best != committed:
         conflict = True

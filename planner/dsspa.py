@@ -38,8 +38,8 @@ S(t) = t(t − 1)/2, is kept in the state (``x_avg``) and reported. Convergence 
 on the iterate x_i: own step and the disagreement with every neighbour heard this round,
 both in the relative metric :func:`distance`, under ``tolerance`` for ``patience``
 consecutive rounds (rounds in which nothing was heard neither count nor reset); a
-radius held at a bound counts as settled only while its unclipped ratio z/y does not
-move back inside (else a lazy copy that overshot a bound would look converged). The
+radius held at a bound counts as settled only while the node's own step does not point
+back inside (else a lazy copy that overshot a bound would look converged). The
 mass ratio of a radius is held within [ρ_lo − b, ρ_hi + b] (``band``) so that it can come
 back in a bounded number of rounds; that hold changes the mass only far outside X. The
 running average lags the iterate by O((t₀/t)²) once the iterate has settled at round t₀,
@@ -96,7 +96,7 @@ class DsspaConfig:
     """
 
     alpha0: float = 1.0
-    tolerance: float = 1e-9
+    tolerance: float = 1e-7
     patience: int = 10
     estimate_sigma_m: float = 0.0
     seed: int = 0
@@ -105,7 +105,7 @@ class DsspaConfig:
     min_separation_m: float = 0.0
     precond: tuple[float, ...] = ()
     projection: str = "lazy"
-    band: float = 0.5
+    band: float = 10.0
 
     def alpha(self, round: int) -> float:
         """α(t) = α0 / sqrt(t + 1)."""
@@ -442,13 +442,11 @@ def advance(
     w = _clip_radii(problem, ratio)
     x = _project(problem, w)
     step_len = distance(x, s.x) if s.round >= 0 else math.inf
-    # a radius pinned at a bound whose unclipped ratio moves back inside is not settled
-    pull = 0.0
-    if s.ratio is not None:
-        prev = s.ratio[0::2]
-        now = ratio[0::2]
-        inward = np.where(now <= c.rho_lo, now - prev, np.where(now >= c.rho_hi, prev - now, 0.0))
-        pull = float(np.max(inward / c.rho_hi, initial=0.0))
+    # a radius pinned at a bound by a copy whose own step points back inside is not settled
+    move = config.alpha(round) * p[0::2] * np.asarray(gradient, float)[0::2] / y
+    now = ratio[0::2]
+    inward = np.where(now <= c.rho_lo, -move, np.where(now >= c.rho_hi, move, 0.0))
+    pull = float(np.max(inward / c.rho_hi, initial=0.0))
     # running average x̂(t+1) = Σ_{k=1}^{t} k x(k) / S(t+1); round r produces x(r + 1)
     k = round + 1
     if s.avg_num is None:
@@ -471,7 +469,9 @@ def advance(
             problem.formation, problem.current_by_id, ag.dequantise(plan), config.min_separation_m
         ):
             own = ag.Proposal(s.id, plan)
-    agreement = ag.update(s.agreement, list(fused.proposals), own, round, config.hold_rounds)
+    agreement = ag.update(
+        s.agreement, list(fused.proposals), own, round, config.hold_rounds, converged=converged
+    )
     # split the mass among the acknowledged out-neighbours and oneself
     out = sorted(j for j, r in s.last_ack.items() if round - r <= config.ack_window)
     parts = len(out) + 1

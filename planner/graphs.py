@@ -231,7 +231,18 @@ def check_joint_connectivity(schedule: Schedule, rounds: int) -> None:
             )
 
 
+def hop_delay(schedule: Schedule) -> int:
+    """Rounds within which every base link delivers in each direction: 1 when nothing is
+    ever dropped (no drop probability, no outages), else the window W."""
+    m = schedule.model
+    lossless = (
+        m.p_drop <= 0.0 and not m.outages and not any(p > 0.0 for p in m.p_drop_directed.values())
+    )
+    return 1 if lossless else schedule.window
+
+
 def commit_hold(schedule: Schedule, rounds: int) -> int:
-    """The agreement's hold 2·D·W (D: base-graph diameter among the survivors at ``rounds``)."""
+    """The agreement's hold 2·D·h: D the base-graph diameter among the survivors at
+    ``rounds``, h = :func:`hop_delay` (a proposal crosses a link within h rounds)."""
     alive = survivors(schedule, max(rounds - 1, 0))
-    return 2 * schedule.window * max(1, diameter(alive, schedule.edges))
+    return 2 * hop_delay(schedule) * max(1, diameter(alive, schedule.edges))

@@ -52,7 +52,7 @@ class ObjectiveSpec:
 class DsspaSpec:
     alpha0: float = 1.0
     max_rounds: int = 2000
-    tolerance: float = 1e-9
+    tolerance: float = 1e-7
     patience: int = 10
     estimate_sigma_m: float = 0.0
     seed: int = 0

@@ -111,8 +111,10 @@ def test_a_failure_that_cuts_the_graph_is_rejected():
         graphs.check_joint_connectivity(graphs.build_schedule(sc), 100)
 
 
-def test_commit_hold_is_twice_diameter_times_window():
+def test_commit_hold_is_twice_diameter_times_hop_delay():
     sc = _load("paper-exp3")
     sch = graphs.build_schedule(sc)
     d = graphs.diameter(sc.uav_ids, graphs.base_edges(sc))
-    assert graphs.commit_hold(sch, 100) == 2 * d * sc.comm.window
+    assert graphs.commit_hold(sch, 100) == 2 * d  # lossless: a hop per round
+    lossy = graphs.build_schedule(sc, drop_probability=0.3)
+    assert graphs.commit_hold(lossy, 100) == 2 * d * sc.comm.window
