@@ -57,6 +57,8 @@ PAPER_CONVERGENCE_S = {
     3: {"DSSPA": 12.8, "PSO": 15.2, "MA": 14.6},
 }
 PAPER_FIGURES = {1: "9, 10, 11", 2: "12, 13, 14", 3: "15, 16, 17"}
+LINK_LOSS = 0.3
+"""Drop probability per link, direction and round of the lossy DSSPA run."""
 
 
 @dataclass(frozen=True)
@@ -100,6 +102,8 @@ class Case:
     traces: Traces | None
     committed_identical: bool
     rounds_all_converged: int
+    lossy: MethodRun | None = None
+    """DSSPA under :data:`LINK_LOSS` independent, asymmetric link loss (``crlb`` only)."""
 
 
 @dataclass(frozen=True)
@@ -216,7 +220,31 @@ def run_case(
         t0 = time.perf_counter()
         sres = solver(problem, seed=seed, max_iterations=iters, x0=problem.x_init)
         runs[name] = _swarm_run(name, sres, problem, ref.cost, time.perf_counter() - t0)
-    return Case(objective, sigma_rad, runs, tr, bool(identical), res.all_converged)
+    lossy = None
+    if objective == "crlb":
+        t0 = time.perf_counter()
+        lrun = run_scenario(
+            scenario,
+            objective=objective,
+            sigma_rad=sigma_rad,
+            max_rounds=max_rounds,
+            link_loss=LINK_LOSS,
+            record=False,
+        )
+        lres = lrun.result
+        lx = lres.x if lres.x is not None else lres.states[lres.alive[0]].x
+        lossy = MethodRun(
+            f"DSSPA, {100 * LINK_LOSS:.0f} % link loss",
+            problem.global_cost(lx),
+            problem.gdop_m(lx),
+            problem.gdop_bound_m(lx),
+            lres.rounds,
+            lres.rounds * n,
+            time.perf_counter() - t0,
+            lres.message,
+            x=np.asarray(lx, float),
+        )
+    return Case(objective, sigma_rad, runs, tr, bool(identical), res.all_converged, lossy)
 
 
 def run_experiment(
@@ -529,6 +557,28 @@ def _summary(results: Sequence[ExperimentResult]) -> list[str]:
             f"{_fmt(100.0 * (d.gdop_m / r.gdop_m - 1.0), 3)} % |"
         )
     lines.append("")
+    lossy = [
+        (res, s, c)
+        for res in results
+        for (o, s), c in res.cases.items()
+        if o == "crlb" and c.lossy is not None
+    ]
+    if lossy:
+        lines += [
+            f"`crlb` plans under {100 * LINK_LOSS:.0f} % independent, asymmetric link loss "
+            "(each direction of each link dropped per round, seeded), against the reference:",
+            "",
+            "| experiment | σ (rad) | status | rounds | GDOP (m) | reference (m) | difference |",
+            "| --- | --- | --- | ---: | ---: | ---: | ---: |",
+        ]
+        for res, s, c in lossy:
+            lo, r = c.lossy, c.runs["reference"]
+            assert lo is not None
+            lines.append(
+                f"| {res.number} | {s:g} | {lo.status} | {lo.iterations} | {_fmt(lo.gdop_m)} | "
+                f"{_fmt(r.gdop_m)} | {_fmt(100.0 * (lo.gdop_m / r.gdop_m - 1.0), 3)} % |"
+            )
+        lines.append("")
     return lines
 
 

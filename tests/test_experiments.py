@@ -48,6 +48,8 @@ def test_report_has_the_sections_tables_and_figure_links(quick_run):
             for method in ("DSSPA", "PSO", "MA", "reference", "paper formation"):
                 assert f"| {obj} | {sigma} | {method} |" in text
     assert "| 2.72 |" in text  # the paper's figure beside ours
+    assert "## The paper's claims" in text
+    assert "30 % independent, asymmetric link loss" in text
 
 
 def test_quick_numbers_reproduce_the_claims_we_make():
@@ -59,6 +61,10 @@ def test_quick_numbers_reproduce_the_claims_we_make():
         for name in ("PSO", "MA"):
             assert case.runs[name].cost <= ref.cost * (1.0 + ex.ACCURACY[obj])
         assert d.gdop_m >= d.bound_m
+        if obj == "crlb":  # and under 30 % asymmetric link loss
+            assert case.lossy is not None
+            assert case.lossy.status == "every surviving node committed the same plan"
+            assert case.lossy.gdop_m <= ref.gdop_m * 1.01
     # J⁻¹ falls as σ grows (both objectives scale with σ: exactly 1/σ here)
     for obj in ("paper", "crlb"):
         lo, hi = res.cases[(obj, 0.01)].runs["DSSPA"], res.cases[(obj, 0.05)].runs["DSSPA"]
