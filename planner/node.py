@@ -55,6 +55,7 @@ log = logging.getLogger("parallax.node")
 
 EXIT_OK = 0
 EXIT_FAILED = 1
+FINISHED_PHASES = ("committed", "uploading", "verified", "stopped")
 
 
 @dataclass(frozen=True)
@@ -124,6 +125,7 @@ class NodeStatus:
     error: str | None = None
     rejected: dict[str, int] = field(default_factory=dict)
     timeouts: int = 0
+    timeouts_to_commit: int | None = None
     started_s: float = 0.0
     joined_s: float | None = None
     committed_s: float | None = None
@@ -154,6 +156,7 @@ class NodeStatus:
             "error": self.error,
             "rejected": dict(self.rejected),
             "timeouts": self.timeouts,
+            "timeouts_to_commit": self.timeouts_to_commit,
             "join_s": None if self.joined_s is None else fin(self.joined_s - self.started_s),
             "commit_s": None
             if self.committed_s is None or self.joined_s is None
@@ -304,6 +307,8 @@ class Node:
         self._commit_state: dsspa.NodeState | None = None
         self._epoch: Epoch | None = None
         self._last_x: tuple[np.ndarray, np.ndarray] | None = None  # (x, target estimate)
+        self._carry: list[Any] = []
+        self._status_number = 0
 
     # -- public --------------------------------------------------------------------
 
@@ -359,8 +364,9 @@ class Node:
         await self._join()
         if self._stop.is_set():
             return
-        epoch_no = 0
         while not self._stop.is_set():
+            # the epoch's number is the count of members lost: the same on every survivor
+            epoch_no = len(self.scenario.uav_ids) - len(self._members)
             epoch = build_epoch(self.scenario, self._members, epoch_no, self.options, current)
             outcome = await self._plan(epoch)
             if outcome == "committed":
@@ -369,7 +375,6 @@ class Node:
                 return
             if outcome == "excluded":
                 raise PlannerError(f"UAV {self.me} was left out of the formation by its peers")
-            epoch_no += 1  # "replan": members changed
         await self._commit_and_upload(epoch, own_position, home)
 
     async def _connect_vehicle(self) -> tuple[np.ndarray | None, Any]:
@@ -444,6 +449,9 @@ class Node:
         self._committed_peers = set()
         self._finished_peers = set()
         last_heard = {j: self._clock() for j in epoch.members}
+        carried, self._carry = self._carry, []
+        if carried:  # messages of this epoch that arrived while the last one ended
+            self._absorb(carried, epoch, pending, last_heard)
         neighbours = [j for j in epoch.schedule.neighbours(me) if j in epoch.members]
         bus.listen_to(neighbours)
         committed_round = None
@@ -510,11 +518,15 @@ class Node:
     ) -> str | None:
         """File received envelopes; return "replan"/"excluded" on a membership change."""
         now = self._clock()
-        for env in envs:
+        for k, env in enumerate(envs):
             if env.sender in last_heard:
                 last_heard[env.sender] = now
             if env.kind == "status":
-                self._peer_status[env.sender] = dict(env.body)
+                self._peer_status[env.sender] = st = dict(env.body)
+                if st.get("members") == list(epoch.members) and st.get("committed"):
+                    self._committed_peers.add(env.sender)
+                    if st.get("phase") in FINISHED_PHASES:  # out of its planning loop
+                        self._finished_peers.add(env.sender)
                 continue
             if env.kind != "state":
                 continue
@@ -540,6 +552,7 @@ class Node:
                         env.sender,
                         sorted(lost),
                     )
+                    self._carry = list(envs[k:])  # the new epoch's first messages
                     return "replan"
                 self._stale_epoch += 1
                 continue
@@ -599,6 +612,7 @@ class Node:
         if committed is not None and not st.committed:
             st.committed = True
             st.commit_round = state.agreement.commit_round
+            st.timeouts_to_commit = st.timeouts
             st.plan_digest = plan_digest(committed.plan)
             st.x = [float(v) for v in committed.x()]
             st.gdop_m = epoch.problem.gdop_m(committed.x())
@@ -667,14 +681,24 @@ class Node:
                     self.status.global_cost = self._epoch.problem.global_cost(x, target)
                 body = self.status.body()
                 with contextlib.suppress(MeshError):
-                    self.bus.publish("status", max(self.status.round, 0), body)
+                    self.bus.publish("status", self._next_status_number(), body)
                     self.bus.set_info({**self._info(), "status": body})
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self._stop.wait(), period)
         if self.bus is not None and not self.bus.closed:  # a last word on the way out
             self.status.phase = "stopped" if self.status.error is None else self.status.phase
             with contextlib.suppress(MeshError):
-                self.bus.publish("status", max(self.status.round, 0), self.status.body())
+                self.bus.publish("status", self._next_status_number(), self.status.body())
+
+    def _next_status_number(self) -> int:
+        """Status messages are numbered on their own (the envelope's ``round``).
+
+        The link model decides per (sender, receiver, round): a status stamped with a
+        DSSPA round that no longer advances would meet the same fate every time, so a
+        finished node's status could never reach a neighbour that missed it once.
+        """
+        self._status_number += 1
+        return self._status_number
 
     async def _watch_signals(self) -> None:
         loop = asyncio.get_running_loop()

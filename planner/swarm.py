@@ -77,7 +77,7 @@ class SwarmResult:
         return doc
 
 
-class _Proc:
+class ChildProcess:
     """A child process this demo started, stopped only through its own PID."""
 
     def __init__(self, name: str, cmd: list[str], log_path: Path, env: dict[str, str]) -> None:
@@ -158,8 +158,8 @@ def run_swarm(
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     env.pop("PARALLAX_MISSION_KEY", None)
     py = [sys.executable, "-m", "planner.cli"]
-    mocks: dict[int, _Proc] = {}
-    nodes: dict[int, _Proc] = {}
+    mocks: dict[int, ChildProcess] = {}
+    nodes: dict[int, ChildProcess] = {}
     observer_bus = None
     t_start = time.monotonic()
     try:
@@ -201,7 +201,7 @@ def run_swarm(
                     cmd += [flag, str(value)]
             if key_file is not None:
                 cmd += ["--key-file", str(key_file)]
-            nodes[uid] = _Proc(f"node{uid}", cmd, workdir / "logs" / f"node{uid}.log", env)
+            nodes[uid] = ChildProcess(f"node{uid}", cmd, workdir / "logs" / f"node{uid}.log", env)
         from links.mesh.zenoh_bus import ZenohBus, zenoh_config
 
         observer_bus = ZenohBus(observer_config(scenario, key), zenoh_config(connect=[seed_ep]))
@@ -233,7 +233,7 @@ def _start_mocks(
     py: list[str],
     env: dict[str, str],
     workdir: Path,
-    mocks: dict[int, _Proc],
+    mocks: dict[int, ChildProcess],
 ) -> dict[int, str]:
     for u in scenario.uavs:
         lat, lon, _ = enu_to_geodetic(u.initial_enu_m, scenario.origin)
@@ -250,7 +250,7 @@ def _start_mocks(
             "--home",
             home,
         ]
-        mocks[u.id] = _Proc(f"mock{u.id}", cmd, workdir / "logs" / f"mock{u.id}.log", env)
+        mocks[u.id] = ChildProcess(f"mock{u.id}", cmd, workdir / "logs" / f"mock{u.id}.log", env)
     urls: dict[int, str] = {}
     for uid, proc in mocks.items():
         line = proc.readline(60.0)
@@ -264,7 +264,7 @@ def _start_mocks(
 def _watch(
     scenario: Scenario,
     obs: Observer,
-    nodes: dict[int, _Proc],
+    nodes: dict[int, ChildProcess],
     options: SwarmOptions,
     show: Callable[[str], None],
 ) -> bool:

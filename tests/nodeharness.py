@@ -1,0 +1,142 @@
+"""Real node processes on loopback for tests: start, watch from the ground, stop by PID."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+from links.mesh.probe import free_loopback_port
+from links.mesh.zenoh_bus import ZenohBus, zenoh_config
+from planner.groundstation import Observer, observer_config
+from planner.scenario import Scenario, load_scenario
+from planner.swarm import ChildProcess
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ROOT / "sitl_configs" / "scenarios"
+
+
+class NodeFormation:
+    """One ``parallax node`` process per UAV of a scenario (no vehicles), plus an observer."""
+
+    def __init__(
+        self,
+        scenario_path: Path,
+        workdir: Path,
+        *,
+        extra: Iterable[str] = (),
+        key_hex: str | None = None,
+    ) -> None:
+        self.scenario_path = scenario_path
+        self.scenario: Scenario = load_scenario(scenario_path)
+        self.workdir = workdir
+        self.state_dir = workdir / "state"
+        self.extra = list(extra)
+        self.key_hex = key_hex
+        self.key = bytes.fromhex(key_hex) if key_hex else None
+        self.procs: dict[int, ChildProcess] = {}
+        self.ports = {uid: free_loopback_port() for uid in self.scenario.uav_ids}
+        self.seed_id = min(self.scenario.uav_ids)
+        self.seed_ep = f"tcp/127.0.0.1:{self.ports[self.seed_id]}"
+        self.bus: ZenohBus | None = None
+        self.observer: Observer | None = None
+        self.exit_codes: dict[int, int | None] = {}
+
+    def __enter__(self) -> NodeFormation:
+        (self.workdir / "logs").mkdir(parents=True, exist_ok=True)
+        key_args: list[str] = []
+        if self.key_hex:
+            key_file = self.workdir / "mission.key"
+            key_file.write_text(self.key_hex, encoding="ascii")
+            key_args = ["--key-file", str(key_file)]
+        try:
+            for uid in self.scenario.uav_ids:
+                cmd = [
+                    sys.executable,
+                    "-m",
+                    "planner.cli",
+                    "node",
+                    "--scenario",
+                    str(self.scenario_path),
+                    "--id",
+                    str(uid),
+                    "--listen",
+                    f"tcp/127.0.0.1:{self.ports[uid]}",
+                    "--state-dir",
+                    str(self.state_dir),
+                    "--join-timeout",
+                    "90",
+                    "--round-timeout",
+                    "5",
+                    *key_args,
+                    *self.extra,
+                ]
+                if uid != self.seed_id:
+                    cmd += ["--connect", self.seed_ep]
+                self.procs[uid] = ChildProcess(
+                    f"node{uid}",
+                    cmd,
+                    self.workdir / "logs" / f"node{uid}.log",
+                    {"PYTHONUNBUFFERED": "1", **_env()},
+                )
+            self.bus = ZenohBus(
+                observer_config(self.scenario, self.key), zenoh_config(connect=[self.seed_ep])
+            )
+            self.observer = Observer(self.scenario, self.bus)
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def wait(self, done: Callable[[Observer], bool], timeout: float) -> bool:
+        assert self.observer is not None
+        return self.observer.wait_until(done, timeout)
+
+    def all_phase(self, phases: Iterable[str], ids: Iterable[int] | None = None) -> bool:
+        assert self.observer is not None
+        want = set(phases)
+        ids = set(self.scenario.uav_ids if ids is None else ids)
+        st = self.observer.statuses
+        return all(st.get(i, {}).get("phase") in want for i in ids)
+
+    def logs(self) -> str:
+        return "\n".join(
+            f"--- node {uid}\n" + p.log_path.read_text(encoding="utf-8")[-3000:]
+            for uid, p in self.procs.items()
+            if p.log_path.exists()
+        )
+
+    def plan(self, uid: int) -> dict[str, Any]:
+        path = self.state_dir / f"{self.scenario.name}-uav{uid}-plan.json"
+        return json.loads(path.read_text(encoding="utf-8"))
+
+    def stop(self) -> None:
+        if self.bus is not None:
+            self.bus.close()
+            self.bus = None
+        for uid, p in self.procs.items():
+            if uid not in self.exit_codes:
+                self.exit_codes[uid] = p.stop(15.0)
+
+
+def _env() -> dict[str, str]:
+    import os
+
+    env = dict(os.environ)
+    env.pop("PARALLAX_MISSION_KEY", None)
+    return env
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float, every: float = 0.05) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(every)
+    return predicate()
