@@ -71,6 +71,8 @@ import numpy as np
 from planner import agreement as ag
 from planner.objectives import Problem
 
+_TWO_PI = 2.0 * math.pi
+
 
 @dataclass(frozen=True)
 class DsspaConfig:
@@ -267,17 +269,16 @@ def distance(a: np.ndarray, b: np.ndarray) -> float:
     """Relative distance of two decision vectors: max_q max(|Δρ_q| / ρ_q, |wrap(Δφ_q)|).
 
     ρ_q is the larger of the two radii; an angle difference of ε rad moves a UAV by ερ,
-    so both terms are relative displacements.
+    so both terms are relative displacements. ``a`` may be a stack ``(k, n)``: the
+    largest distance of its rows to ``b``.
     """
-    worst = 0.0
-    for k in range(0, len(a), 2):
-        ra, rb = float(a[k]), float(b[k])
-        worst = max(
-            worst,
-            abs(ra - rb) / max(abs(ra), abs(rb)),
-            abs(math.remainder(float(a[k + 1]) - float(b[k + 1]), 2.0 * math.pi)),
-        )
-    return worst
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    ra, rb = a[..., 0::2], b[..., 0::2]
+    d_rho = np.abs(ra - rb) / np.maximum(np.abs(ra), np.abs(rb))
+    dphi = a[..., 1::2] - b[..., 1::2]
+    d_phi = np.abs(dphi - _TWO_PI * np.round(dphi / _TWO_PI))
+    return float(max(d_rho.max(initial=0.0), d_phi.max(initial=0.0)))
 
 
 def preconditioner(
@@ -406,9 +407,10 @@ def fuse(state: NodeState, inbox: Iterable[Message], round: int, *, problem: Pro
             recv[j] = (share, m.round)
         else:
             recv[j] = (recv[j][0], m.round) if j in recv else (Share(0.0 * z, 0.0), m.round)
-        dis = max(dis, distance(m.x, state.x))
         if m.best is not None:
             proposals.append(m.best)
+    if latest:
+        dis = distance(np.array([latest[j].x for j in sorted(latest)]), state.x)
     v = _project(problem, z / y)
     new = replace(state, z=z, y=y, recv=recv, last_ack=acks)
     return Fused(new, v, tuple(sorted(latest)), dis if latest else math.nan, tuple(proposals))

@@ -145,6 +145,57 @@ class Problem:
         assert g is not None
         return f, g
 
+    def local_costs_and_gradients(
+        self, uav_ids: list[int], xs: np.ndarray, targets: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(f_i(x_i), ∇f_i(x_i)) of many nodes at once, each at its own copy and target.
+
+        ``xs`` ``(M, 2(Q+1))``, ``targets`` ``(M, 3)``; returns ``(M,)`` and ``(M, 2(Q+1))``.
+        Vectorised over the nodes (the in-process simulation of large formations uses it);
+        equal to :meth:`local_cost_and_gradient` row by row up to rounding. The ``azel``
+        network GDOP falls back to the row-by-row evaluation.
+        """
+        xs = np.atleast_2d(np.asarray(xs, float))
+        targets = np.atleast_2d(np.asarray(targets, float))
+        if self.objective == "crlb" and self.error_model != "isotropic":
+            pairs = [
+                self.local_cost_and_gradient(i, x, t)
+                for i, x, t in zip(uav_ids, xs, targets, strict=True)
+            ]
+            return np.array([f for f, _ in pairs]), np.array([g for _, g in pairs])
+        geo = self._geo
+        rows = np.array([self.owner_row[i] for i in uav_ids], dtype=int)
+        p, j_rho, j_phi = geo.slots_batch(xs, self.formation.baseline_m)
+        m = len(rows)
+        dp = np.zeros_like(p)
+        if self.objective == "crlb":
+            costs, g_dp = _network_gdop_batch(p, targets, geo.sigma)
+            costs = costs / self.n_uavs
+            dp += g_dp / self.n_uavs
+        else:
+            units = geo.units
+            mask = 0.5 * (
+                (units[None, :, 0] == rows[:, None]) | (units[None, :, 1] == rows[:, None])
+            )
+            costs = np.zeros(m)
+            if len(units):
+                ucost, di_grad, dj_grad = _unit_costs_batch(
+                    p, targets, geo.sigma, units, self.form, self.formation.baseline_m
+                )
+                with np.errstate(invalid="ignore"):
+                    costs = np.sum(np.where(mask > 0, mask * ucost, 0.0), axis=1)
+                wi = mask[:, :, None] * di_grad
+                wj = mask[:, :, None] * dj_grad
+                for u, (a, b) in enumerate(units):
+                    dp[:, a] += wi[:, u]
+                    dp[:, b] += wj[:, u]
+        if self.transit_weight > 0.0:
+            now = np.array([self.current_by_id[i] for i in uav_ids])
+            diff = p[np.arange(m), rows] - now
+            costs = costs + self.transit_weight * np.einsum("ij,ij->i", diff, diff)
+            dp[np.arange(m), rows] += 2.0 * self.transit_weight * diff
+        return costs, geo.chain_batch(dp, j_rho, j_phi)
+
     def global_cost(self, x: np.ndarray, target_enu: np.ndarray | None = None) -> float:
         """Σ_i f_i(x), every node using ``target_enu`` (default: the true target)."""
         return self._global(x, target_enu, want_grad=False)[0]
@@ -324,6 +375,40 @@ class _Geometry:
         j_rho = radial + (r * self.k * dstep[self.layer])[:, None] * tangent
         return p, j_rho, j_phi
 
+    def slots_batch(
+        self, xs: np.ndarray, baseline_m: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`slots` of many copies ``(M, n)``: positions and Jacobians ``(M, N, 3)``."""
+        rho = xs[:, 0::2]
+        phi = xs[:, 1::2]
+        ratio = np.minimum(1.0, baseline_m / (2.0 * rho))
+        multi = self.multi[None, :]
+        if np.any((baseline_m / (2.0 * rho) > 1.0 + 1e-12) & multi):
+            fm.ring_step(float(np.min(rho[:, self.multi])), baseline_m)  # raises
+        step = np.where(multi, 2.0 * np.arcsin(ratio), 0.0)
+        dstep = np.where(
+            multi, -(baseline_m / rho**2) / np.sqrt(np.maximum(1e-300, 1.0 - ratio**2)), 0.0
+        )
+        r = rho[:, self.layer]
+        a = phi[:, self.layer] + step[:, self.layer] * self.k
+        ca, sa = np.cos(a), np.sin(a)
+        radial = ca[..., None] * self.e1 + sa[..., None] * self.e2
+        tangent = -sa[..., None] * self.e1 + ca[..., None] * self.e2
+        p = self.centre[None] + r[..., None] * radial
+        j_phi = r[..., None] * tangent
+        j_rho = radial + (r * self.k * dstep[:, self.layer])[..., None] * tangent
+        return p, j_rho, j_phi
+
+    def chain_batch(self, dp: np.ndarray, j_rho: np.ndarray, j_phi: np.ndarray) -> np.ndarray:
+        """:meth:`chain` of many copies: ``(M, N, 3)`` → ``(M, n)``."""
+        per_rho = np.einsum("mij,mij->mi", dp, j_rho)
+        per_phi = np.einsum("mij,mij->mi", dp, j_phi)
+        starts = np.concatenate([[0], np.cumsum(self.sizes)[:-1]])
+        g = np.empty((dp.shape[0], 2 * len(self.sizes)))
+        g[:, 0::2] = np.add.reduceat(per_rho, starts, axis=1)
+        g[:, 1::2] = np.add.reduceat(per_phi, starts, axis=1)
+        return g
+
     def chain(self, dp: np.ndarray, j_rho: np.ndarray, j_phi: np.ndarray) -> np.ndarray:
         """Gradient w.r.t. x from ∂/∂p ``(N, 3)``."""
         per_rho = np.einsum("ij,ij->i", dp, j_rho)
@@ -457,6 +542,73 @@ def _network_gdop_and_grad(
     else:
         grad_d = _azel_trace_grad(d, sigma, a_mat, axis)
     return g_val, grad_d / (2.0 * g_val)
+
+
+def _network_gdop_batch(
+    p: np.ndarray, targets: np.ndarray, sigma: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Isotropic network GDOP of many formations ``(M, N, 3)`` and ∂G/∂p ``(M, N, 3)``."""
+    d = targets[:, None, :] - p
+    r2 = np.einsum("mij,mij->mi", d, d)
+    s2 = (sigma**2)[None, :]
+    c = 1.0 / (s2 * r2)
+    info = np.eye(3)[None] * c.sum(axis=1)[:, None, None] - np.einsum(
+        "mi,mij,mik->mjk", c / r2, d, d
+    )
+    eig = np.linalg.eigvalsh(0.5 * (info + np.swapaxes(info, 1, 2)))
+    ok = (eig[:, 0] > eig[:, -1] * 1e-14) & (eig[:, 0] > 0.0)
+    g_val = np.full(len(p), np.inf)
+    grad = np.zeros_like(p)
+    if not np.any(ok):
+        return g_val, grad
+    inv = np.linalg.inv(info[ok])
+    g_val[ok] = np.sqrt(np.sum(1.0 / eig[ok], axis=1))
+    a_mat = inv @ inv
+    dd = d[ok]
+    rr = r2[ok]
+    ss = np.broadcast_to(s2, rr.shape)
+    ad = np.einsum("mij,mjk->mik", dd, a_mat)
+    dad = np.einsum("mij,mij->mi", ad, dd)
+    tr_a = np.trace(a_mat, axis1=1, axis2=2)[:, None]
+    grad_d = (
+        (-2.0 * tr_a / (ss * rr**2))[..., None] * dd
+        - (2.0 / (ss * rr**2))[..., None] * ad
+        + (4.0 * dad / (ss * rr**3))[..., None] * dd
+    )
+    grad[ok] = grad_d / (2.0 * g_val[ok])[:, None, None]
+    return g_val, grad
+
+
+def _unit_costs_batch(
+    p: np.ndarray, targets: np.ndarray, sigma: np.ndarray, units: np.ndarray, form: str, base: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unit GDOPs ``(M, U)`` of many formations and ∂U/∂S_i, ∂U/∂S_j ``(M, U, 3)``."""
+    i, j = units[:, 0], units[:, 1]
+    di = targets[:, None, :] - p[:, i]
+    dj = targets[:, None, :] - p[:, j]
+    w = _cross(di, dj)
+    m = np.sqrt(np.einsum("muk,muk->mu", w, w))
+    ri2 = np.einsum("muk,muk->mu", di, di)
+    rj2 = np.einsum("muk,muk->mu", dj, dj)
+    si2, sj2 = (sigma[i] ** 2)[None], (sigma[j] ** 2)[None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if form == "exact":
+            nn = si2 * ri2 + sj2 * rj2
+            cost = np.sqrt(nn) * np.sqrt(ri2) * np.sqrt(rj2) / m
+            dm_di = _cross(dj, w) / m[..., None]
+            dm_dj = _cross(w, di) / m[..., None]
+            dlog_di = (si2 / nn)[..., None] * di + di / ri2[..., None] - dm_di / m[..., None]
+            dlog_dj = (sj2 / nn)[..., None] * dj + dj / rj2[..., None] - dm_dj / m[..., None]
+        else:
+            c = np.einsum("muk,muk->mu", di, dj)
+            gamma = np.arctan2(m, c)
+            cost = base * np.sqrt(si2 + sj2) / gamma**2
+            denom = (m**2 + c**2)[..., None]
+            dg_di = (c[..., None] * _cross(dj, w) / m[..., None] - m[..., None] * dj) / denom
+            dg_dj = (c[..., None] * _cross(w, di) / m[..., None] - m[..., None] * di) / denom
+            dlog_di = -2.0 * dg_di / gamma[..., None]
+            dlog_dj = -2.0 * dg_dj / gamma[..., None]
+    return cost, -cost[..., None] * dlog_di, -cost[..., None] * dlog_dj
 
 
 def _gdop_of(info: np.ndarray) -> float:

@@ -119,6 +119,7 @@ def simulate(
     progress_every: int = 50,
     x0_by_id: dict[int, np.ndarray] | None = None,
     count_bytes: bool = False,
+    batch: bool | None = None,
 ) -> SimulationResult:
     """Run every node's DSSPA step over the schedule until all survivors commit.
 
@@ -132,7 +133,14 @@ def simulate(
         progress: callback, every ``progress_every`` rounds and at the end.
         x0_by_id: initial copy of each node (default ``problem.x_init`` for all).
         count_bytes: measure the JSON size of delivered messages.
+        batch: evaluate all nodes' gradients in one vectorised call
+            (:meth:`~planner.objectives.Problem.local_costs_and_gradients`) between the two
+            phases of the step (:func:`~planner.dsspa.fuse`, :func:`~planner.dsspa.advance`)
+            instead of calling :func:`~planner.dsspa.step` per node. Same mathematics,
+            rounding may differ in the last bits; default: on from 64 nodes.
     """
+    if batch is None:
+        batch = len(schedule.nodes) >= 64
     ids = schedule.nodes
     states = {
         i: dsspa.init_state(problem, i, None if x0_by_id is None else x0_by_id[i]) for i in ids
@@ -149,6 +157,7 @@ def simulate(
         alive = [i for i in ids if schedule.alive(i, t)]
         new_out: dict[int, dsspa.Message] = {}
         loc = np.full(len(ids), math.nan)
+        fused: dict[int, dsspa.Fused] = {}
         for i in alive:
             inbox = []
             for j in schedule.neighbours(i):
@@ -161,8 +170,22 @@ def simulate(
                         if key not in byte_cache:
                             byte_cache[key] = len(_json(m))
                         nbytes += byte_cache[key]
-            states[i], new_out[i] = dsspa.step(states[i], inbox, t, problem=problem, config=config)
-            loc[col[i]] = states[i].local_cost
+            if not batch:
+                states[i], new_out[i] = dsspa.step(
+                    states[i], inbox, t, problem=problem, config=config
+                )
+                loc[col[i]] = states[i].local_cost
+            else:
+                fused[i] = dsspa.fuse(states[i], inbox, t, problem=problem)
+        if batch and alive:
+            vs = np.array([fused[i].v for i in alive])
+            targets = np.array([dsspa.target_estimate(problem, config, i, t) for i in alive])
+            costs, grads = problem.local_costs_and_gradients(alive, vs, targets)
+            for k, i in enumerate(alive):
+                states[i], new_out[i] = dsspa.advance(
+                    fused[i], grads[k], float(costs[k]), t, problem=problem, config=config
+                )
+                loc[col[i]] = states[i].local_cost
         outbox = new_out
         n_conv = sum(states[i].converged for i in alive)
         n_comm = sum(states[i].agreement.committed is not None for i in alive)
