@@ -165,6 +165,8 @@ class Problem:
             return np.array([f for f, _ in pairs]), np.array([g for _, g in pairs])
         geo = self._geo
         rows = np.array([self.owner_row[i] for i in uav_ids], dtype=int)
+        if self.objective == "paper":
+            return self._paper_batch(uav_ids, rows, xs, targets)
         p, j_rho, j_phi = geo.slots_batch(xs, self.formation.baseline_m)
         m = len(rows)
         dp = np.zeros_like(p)
@@ -172,29 +174,52 @@ class Problem:
             costs, g_dp = _network_gdop_batch(p, targets, geo.sigma)
             costs = costs / self.n_uavs
             dp += g_dp / self.n_uavs
-        else:
-            units = geo.units
-            mask = 0.5 * (
-                (units[None, :, 0] == rows[:, None]) | (units[None, :, 1] == rows[:, None])
-            )
-            costs = np.zeros(m)
-            if len(units):
-                ucost, di_grad, dj_grad = _unit_costs_batch(
-                    p, targets, geo.sigma, units, self.form, self.formation.baseline_m
-                )
-                with np.errstate(invalid="ignore"):
-                    costs = np.sum(np.where(mask > 0, mask * ucost, 0.0), axis=1)
-                wi = mask[:, :, None] * di_grad
-                wj = mask[:, :, None] * dj_grad
-                for u, (a, b) in enumerate(units):
-                    dp[:, a] += wi[:, u]
-                    dp[:, b] += wj[:, u]
         if self.transit_weight > 0.0:
             now = np.array([self.current_by_id[i] for i in uav_ids])
             diff = p[np.arange(m), rows] - now
             costs = costs + self.transit_weight * np.einsum("ij,ij->i", diff, diff)
             dp[np.arange(m), rows] += 2.0 * self.transit_weight * diff
         return costs, geo.chain_batch(dp, j_rho, j_phi)
+
+    def _paper_batch(
+        self, uav_ids: list[int], rows: np.ndarray, xs: np.ndarray, targets: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Batched ``paper`` local costs: only the ≤ 3 slots each node's units touch."""
+        geo = self._geo
+        m = len(rows)
+        k = geo.k[rows].astype(int)
+        size = geo.sizes[geo.layer[rows]]
+        # the node's units (row − 1, row) and (row, row + 1) where they exist
+        left = np.stack([rows - 1, rows], axis=1)
+        right = np.stack([rows, rows + 1], axis=1)
+        pairs = np.stack([left, right], axis=1)  # (M, 2, 2)
+        valid = np.stack([k > 0, k < size - 1], axis=1)  # (M, 2)
+        pairs = np.where(valid[..., None], pairs, rows[:, None, None])
+        cols = np.concatenate([pairs.reshape(m, 4), rows[:, None]], axis=1)  # (M, 5)
+        p, j_rho, j_phi = geo.rows_batch(xs, cols, self.formation.baseline_m)
+        t = targets[:, None, :]
+        di = t - p[:, 0:4:2]
+        dj = t - p[:, 1:4:2]
+        sig = geo.sigma
+        si2 = sig[pairs[..., 0]] ** 2
+        sj2 = sig[pairs[..., 1]] ** 2
+        cost, g_i, g_j = _unit_kernel(di, dj, si2, sj2, self.form, self.formation.baseline_m)
+        half = 0.5 * valid
+        with np.errstate(invalid="ignore"):
+            costs = np.sum(np.where(valid, half * cost, 0.0), axis=1)
+        dp = np.zeros_like(p)
+        dp[:, 0:4:2] = np.where(valid[..., None], half[..., None] * g_i, 0.0)
+        dp[:, 1:4:2] = np.where(valid[..., None], half[..., None] * g_j, 0.0)
+        if self.transit_weight > 0.0:
+            now = np.array([self.current_by_id[i] for i in uav_ids])
+            diff = p[:, 4] - now
+            costs = costs + self.transit_weight * np.einsum("ij,ij->i", diff, diff)
+            dp[:, 4] += 2.0 * self.transit_weight * diff
+        q = geo.layer[rows]
+        grads = np.zeros((m, self.dim))
+        grads[np.arange(m), 2 * q] = np.einsum("mkj,mkj->m", dp, j_rho)
+        grads[np.arange(m), 2 * q + 1] = np.einsum("mkj,mkj->m", dp, j_phi)
+        return costs, grads
 
     def global_cost(self, x: np.ndarray, target_enu: np.ndarray | None = None) -> float:
         """Σ_i f_i(x), every node using ``target_enu`` (default: the true target)."""
@@ -399,6 +424,33 @@ class _Geometry:
         j_rho = radial + (r * self.k * dstep[:, self.layer])[..., None] * tangent
         return p, j_rho, j_phi
 
+    def rows_batch(
+        self, xs: np.ndarray, cols: np.ndarray, baseline_m: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions and Jacobians ``(M, K, 3)`` of slot rows ``cols`` ``(M, K)``, row m of
+        ``cols`` taken at copy ``xs[m]``."""
+        lay = self.layer[cols]
+        mi = np.arange(len(xs))[:, None]
+        rho = xs[mi, 2 * lay]
+        phi = xs[mi, 2 * lay + 1]
+        multi = self.multi[lay]
+        ratio = np.minimum(1.0, baseline_m / (2.0 * rho))
+        if np.any((baseline_m / (2.0 * rho) > 1.0 + 1e-12) & multi):
+            fm.ring_step(float(np.min(rho[multi])), baseline_m)  # raises
+        step = np.where(multi, 2.0 * np.arcsin(ratio), 0.0)
+        dstep = np.where(
+            multi, -(baseline_m / rho**2) / np.sqrt(np.maximum(1e-300, 1.0 - ratio**2)), 0.0
+        )
+        kk = self.k[cols]
+        a = phi + step * kk
+        ca, sa = np.cos(a), np.sin(a)
+        radial = ca[..., None] * self.e1 + sa[..., None] * self.e2
+        tangent = -sa[..., None] * self.e1 + ca[..., None] * self.e2
+        p = self.centre[cols] + rho[..., None] * radial
+        j_phi = rho[..., None] * tangent
+        j_rho = radial + (rho * kk * dstep)[..., None] * tangent
+        return p, j_rho, j_phi
+
     def chain_batch(self, dp: np.ndarray, j_rho: np.ndarray, j_phi: np.ndarray) -> np.ndarray:
         """:meth:`chain` of many copies: ``(M, N, 3)`` → ``(M, n)``."""
         per_rho = np.einsum("mij,mij->mi", dp, j_rho)
@@ -579,18 +631,15 @@ def _network_gdop_batch(
     return g_val, grad
 
 
-def _unit_costs_batch(
-    p: np.ndarray, targets: np.ndarray, sigma: np.ndarray, units: np.ndarray, form: str, base: float
+def _unit_kernel(
+    di: np.ndarray, dj: np.ndarray, si2: np.ndarray, sj2: np.ndarray, form: str, base: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Unit GDOPs ``(M, U)`` of many formations and ∂U/∂S_i, ∂U/∂S_j ``(M, U, 3)``."""
-    i, j = units[:, 0], units[:, 1]
-    di = targets[:, None, :] - p[:, i]
-    dj = targets[:, None, :] - p[:, j]
+    """Unit GDOPs of lines of sight ``di``, ``dj`` (``(..., 3)``, d = T − S) and ∂U/∂S_i,
+    ∂U/∂S_j (``(..., 3)``); σ² arrays broadcast against ``di[..., 0]``."""
     w = _cross(di, dj)
-    m = np.sqrt(np.einsum("muk,muk->mu", w, w))
-    ri2 = np.einsum("muk,muk->mu", di, di)
-    rj2 = np.einsum("muk,muk->mu", dj, dj)
-    si2, sj2 = (sigma[i] ** 2)[None], (sigma[j] ** 2)[None]
+    m = np.sqrt(np.einsum("...k,...k->...", w, w))
+    ri2 = np.einsum("...k,...k->...", di, di)
+    rj2 = np.einsum("...k,...k->...", dj, dj)
     with np.errstate(divide="ignore", invalid="ignore"):
         if form == "exact":
             nn = si2 * ri2 + sj2 * rj2
@@ -600,7 +649,7 @@ def _unit_costs_batch(
             dlog_di = (si2 / nn)[..., None] * di + di / ri2[..., None] - dm_di / m[..., None]
             dlog_dj = (sj2 / nn)[..., None] * dj + dj / rj2[..., None] - dm_dj / m[..., None]
         else:
-            c = np.einsum("muk,muk->mu", di, dj)
+            c = np.einsum("...k,...k->...", di, dj)
             gamma = np.arctan2(m, c)
             cost = base * np.sqrt(si2 + sj2) / gamma**2
             denom = (m**2 + c**2)[..., None]
