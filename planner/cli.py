@@ -17,6 +17,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "planner.commands.check",
     "planner.commands.node",
     "planner.commands.swarm",
+    "planner.commands.preview",
     "planner.commands.plan",
     "planner.commands.upload",
     "planner.commands.mock_vehicle",

@@ -42,13 +42,23 @@ class Observer:
     bus: Bus
     statuses: dict[int, dict[str, Any]] = field(default_factory=dict)
     received: int = 0
+    history: list[tuple[int, int, Any, Any, Any]] = field(default_factory=list)
 
     def poll(self, timeout: float) -> int:
         """Absorb what arrived within ``timeout`` s; return the number of status messages."""
         n = 0
         for env in self.bus.receive(timeout):
             if env.kind == "status":
-                self.statuses[env.sender] = dict(env.body)
+                s = self.statuses[env.sender] = dict(env.body)
+                self.history.append(
+                    (
+                        env.sender,
+                        s.get("round", -1),
+                        s.get("local_cost"),
+                        s.get("global_cost"),
+                        s.get("disagreement"),
+                    )
+                )
                 n += 1
         self.received += n
         return n

@@ -309,6 +309,7 @@ class Node:
         self._last_x: tuple[np.ndarray, np.ndarray] | None = None  # (x, target estimate)
         self._carry: list[Any] = []
         self._status_number = 0
+        self._vehicle_info: dict[str, Any] | None = None
 
     # -- public --------------------------------------------------------------------
 
@@ -391,7 +392,21 @@ class Node:
             position.lat_deg, position.lon_deg, position.alt_amsl_m, self.scenario.origin
         )
         log.info("UAV %d: vehicle at ENU %s m", self.me, np.round(enu, 1).tolist())
-        self._vehicle_position = position
+        self._vehicle_info = {
+            "autopilot": self.vehicle.info.autopilot.value,
+            "system_id": self.vehicle.info.system_id,
+            "home": {
+                "lat_deg": home.lat_deg,
+                "lon_deg": home.lon_deg,
+                "alt_amsl_m": home.alt_amsl_m,
+            },
+            "position": {
+                "lat_deg": position.lat_deg,
+                "lon_deg": position.lon_deg,
+                "alt_amsl_m": position.alt_amsl_m,
+                "relative_alt_m": position.relative_alt_m,
+            },
+        }
         return np.asarray(enu, float), home
 
     async def _join(self) -> None:
@@ -424,7 +439,10 @@ class Node:
         log.info("UAV %d: all %d members joined", self.me, len(members))
 
     def _info(self) -> dict[str, Any]:
+        """What the node answers on its info queryable (the ground station asks for it)."""
         return {
+            "vehicle_state": self._vehicle_info,
+            "plan": self.plan_doc,
             "node": self.me,
             "mission": self.scenario.name,
             "members": sorted(self.scenario.uav_ids),

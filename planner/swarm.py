@@ -49,6 +49,7 @@ class SwarmOptions:
     workdir: Path | None = None
     round_timeout_s: float = 2.0
     kill: tuple[tuple[int, float], ...] = ()  # (uav id, seconds after all joined)
+    linger_s: float = 0.0  # keep the formation up this long after it finished
 
 
 @dataclass
@@ -208,6 +209,15 @@ def run_swarm(
         obs = Observer(scenario, observer_bus)
         finished = _watch(scenario, obs, nodes, options, show)
         statuses = dict(obs.statuses)
+        if options.linger_s > 0:
+            show(
+                f"formation stays up for {options.linger_s:g} s (Zenoh seed {seed_ep}); "
+                "Ctrl-C ends it"
+            )
+            with contextlib.suppress(KeyboardInterrupt):
+                end = time.monotonic() + options.linger_s
+                while time.monotonic() < end:
+                    obs.poll(0.5)
     finally:
         if observer_bus is not None:
             observer_bus.close()

@@ -45,6 +45,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="ID@S",
         help="kill node ID S seconds after all joined (fault demo); repeatable",
     )
+    p.add_argument(
+        "--linger",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="keep the formation up S seconds after it finished (for a preview)",
+    )
     p.add_argument("--workdir", type=Path, metavar="DIR", help="logs and stored plans here")
     p.add_argument("--json", type=Path, metavar="FILE", help="write the summary as JSON")
     p.set_defaults(func=run)
@@ -62,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
         workdir=args.workdir,
         round_timeout_s=args.round_timeout,
         kill=tuple(args.kill),
+        linger_s=args.linger,
     )
     result = run_swarm(args.scenario, options, show=lambda line: print(line, file=sys.stderr))
     print(describe(result))
