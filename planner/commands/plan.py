@@ -193,10 +193,11 @@ def run(args: argparse.Namespace) -> int:
         f"scenario {scenario.name}: objective {report['objective']}, "
         f"{len(scenario.uavs)} UAVs, link loss {loss:g}, seed {seed}"
     )
+    ref_name = "the plan" if res.converged else f"UAV {min(res.alive)}'s estimate"
     print(
         f"{res.message} after {res.rounds} rounds "
         f"(first convergence round {res.first_converged}, commit round {res.commit_round}); "
-        f"max node distance to the plan {res.disagreement:.2e}; wall {wall:.2f} s"
+        f"max node distance to {ref_name} {res.disagreement:.2e}; wall {wall:.2f} s"
     )
     for q, layer in enumerate(report["layers"]):
         rho, phi = report["x"][2 * q], report["x"][2 * q + 1]
