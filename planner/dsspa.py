@@ -109,6 +109,14 @@ class DsspaConfig:
     projection: str = "lazy"
     band: float = 10.0
 
+    def precond_array(self, dim: int) -> np.ndarray:
+        """P as an array (ones when ``precond`` is empty); cached, treat as read-only."""
+        cached = self.__dict__.get("_precond_array")
+        if cached is None or len(cached) != dim:
+            cached = np.asarray(self.precond, float) if self.precond else np.ones(dim)
+            object.__setattr__(self, "_precond_array", cached)
+        return cached
+
     def alpha(self, round: int) -> float:
         """α(t) = α0 / sqrt(t + 1)."""
         return self.alpha0 / math.sqrt(round + 1.0)
@@ -430,7 +438,7 @@ def advance(
     ``gradient`` is ∇f_i(v_i) with this round's target estimate (``(n,)``).
     """
     s = fused.state
-    p = np.asarray(config.precond, float) if config.precond else np.ones(problem.dim)
+    p = config.precond_array(problem.dim)
     z = s.z - config.alpha(round) * p * np.asarray(gradient, float)
     y = s.y
     ratio = z / y
@@ -465,7 +473,8 @@ def advance(
     converged = s.converged or stable >= config.patience
     # agreement
     own = None
-    if converged:
+    may_propose = s.agreement.proposal is None and s.agreement.best is None and not fused.proposals
+    if converged and may_propose:  # (ag.update ignores ``own`` otherwise)
         plan = ag.quantise(x)
         if ag.plan_is_separated(
             problem.formation, problem.current_by_id, ag.dequantise(plan), config.min_separation_m
