@@ -56,6 +56,8 @@ log = logging.getLogger("parallax.node")
 EXIT_OK = 0
 EXIT_FAILED = 1
 FINISHED_PHASES = ("committed", "uploading", "verified", "stopped")
+LISTENED_KINDS = frozenset({"state", "commit", "status"})
+"""What a node hears from its neighbours only (the ground station hears every status)."""
 
 
 @dataclass(frozen=True)
@@ -131,6 +133,7 @@ class NodeStatus:
     committed_s: float | None = None
     messages_sent: int = 0
     bytes_sent: int = 0
+    received: dict[str, int] = field(default_factory=dict)
 
     def body(self) -> dict[str, Any]:
         """A JSON body with finite numbers only (None where unknown)."""
@@ -163,6 +166,7 @@ class NodeStatus:
             else fin(self.committed_s - self.joined_s),
             "messages_sent": self.messages_sent,
             "bytes_sent": self.bytes_sent,
+            "received": dict(self.received),
             # CLOCK_MONOTONIC is shared by the processes of one machine: the demo
             # compares these across nodes; in the field only the differences above count
             "joined_mono_s": self.joined_s,
@@ -421,6 +425,9 @@ class Node:
             members=members,
             key=self.options.key,
             link_model=ScheduleLinks(schedule),
+            # hear only the graph's neighbours: their consensus messages and status
+            vector_from=frozenset(schedule.neighbours(self.me)),
+            filter_kinds=LISTENED_KINDS,
         )
         self.bus = await asyncio.to_thread(self._bus_factory, config)
         self.bus.set_info(self._info())
@@ -471,7 +478,7 @@ class Node:
         if carried:  # messages of this epoch that arrived while the last one ended
             self._absorb(carried, epoch, pending, last_heard)
         neighbours = [j for j in epoch.schedule.neighbours(me) if j in epoch.members]
-        bus.listen_to(neighbours)
+        bus.listen_to(neighbours, LISTENED_KINDS)  # new neighbours after a re-plan
         committed_round = None
         t = 1
         while t < epoch.max_rounds:
@@ -694,6 +701,13 @@ class Node:
         while not self._stop.is_set():
             if self.bus is not None and not self.bus.closed:
                 self.status.rejected = self._rejections()
+                inbox = self.bus.stats().inbox
+                self.status.received = {
+                    "messages": inbox.messages_received,
+                    "bytes": inbox.bytes_received,
+                    "filtered": inbox.filtered,
+                    "accepted": inbox.accepted,
+                }
                 if self._epoch is not None and self._last_x is not None:
                     x, target = self._last_x  # this node's estimate of the global objective
                     self.status.global_cost = self._epoch.problem.global_cost(x, target)

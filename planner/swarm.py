@@ -375,6 +375,11 @@ def _result(
     nbytes = [s.get("bytes_sent", 0) for u, s in statuses.items() if u not in killed]
     per_round = [n / max(r, 1) for n, r in zip(sent, rounds, strict=True)]
     bytes_round = [b / max(r, 1) for b, r in zip(nbytes, rounds, strict=True)]
+    recv = [
+        (s.get("received") or {}, max(s.get("round", 0), 1))
+        for u, s in statuses.items()
+        if u not in killed
+    ]
     timings = {
         "wall_s": wall_s,
         "joined_to_committed_s": None
@@ -386,6 +391,13 @@ def _result(
         "rounds": max(rounds, default=0),
         "messages_per_node_per_round": _mean(per_round),
         "bytes_per_node_per_round": _mean(bytes_round),
+        # everything that reached a node's session (Zenoh delivers every put to every
+        # peer; non-neighbours' consensus messages are dropped by key, unread)
+        "received_messages_per_node_per_round": _mean([r.get("messages", 0) / n for r, n in recv]),
+        "received_bytes_per_node_per_round": _mean([r.get("bytes", 0) / n for r, n in recv]),
+        "decoded_messages_per_node_per_round": _mean(
+            [(r.get("messages", 0) - r.get("filtered", 0)) / n for r, n in recv]
+        ),
     }
     ok = not problems
     message = "every mission verified" if ok else "; ".join(problems)
@@ -416,8 +428,11 @@ def describe(result: SwarmResult) -> str:
     tr = result.traffic
     if tr.get("messages_per_node_per_round") is not None:
         lines.append(
-            f"traffic: {tr['messages_per_node_per_round']:.2f} messages and "
-            f"{tr['bytes_per_node_per_round']:.0f} bytes per node per round"
+            f"traffic per node per round: sent {tr['messages_per_node_per_round']:.2f} "
+            f"messages, {tr['bytes_per_node_per_round']:.0f} bytes; received "
+            f"{tr['received_messages_per_node_per_round']:.1f} messages, "
+            f"{tr['received_bytes_per_node_per_round']:.0f} bytes "
+            f"({tr['decoded_messages_per_node_per_round']:.1f} decoded)"
         )
     for v in result.vehicles:
         mark = "verified" if v["verified"] else ("killed" if v["killed"] else "NOT verified")

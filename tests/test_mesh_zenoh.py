@@ -182,6 +182,43 @@ def test_raw_garbage_is_counted_by_the_receiver(pair) -> None:
     assert b.rejections()["garbage"] == 2
 
 
+def test_a_node_subscribes_only_to_the_senders_it_listens_to() -> None:
+    """With vector_from, Zenoh does not even deliver other senders' consensus messages."""
+    port = free_loopback_port()
+    members = frozenset({1, 2, 3})
+    ep = f"tcp/127.0.0.1:{port}"
+    cfg1 = MeshConfig(
+        "zs", 1, members, vector_from=frozenset({3}), filter_kinds=frozenset({"state", "status"})
+    )
+    with (
+        ZenohBus(cfg1, zenoh_config(listen=[ep])) as a,
+        ZenohBus(MeshConfig("zs", 2, members), zenoh_config(connect=[ep])) as b,
+        ZenohBus(MeshConfig("zs", 3, members), zenoh_config(connect=[ep])) as c,
+    ):
+        assert a.wait_for_peers({2, 3}, 10.0)
+        for _ in range(100):  # until a's subscribers are known to c
+            c.publish("state", 0, {"x": [0.0]})
+            if a.receive(0.1):
+                break
+        for k in range(1, 4):
+            b.publish("state", k, {"x": [float(k)]})
+            b.publish("status", k, {"phase": "planning"})
+            b.publish("commit", k, {"x": [float(k)]})  # commit is not filtered here
+            c.publish("state", k, {"x": [float(k)]})
+        got: list = []
+        while len(got) < 6 and (more := a.receive(3.0)):
+            got += more
+        assert sorted({(e.sender, e.kind) for e in got}) == [(2, "commit"), (3, "state")]
+        assert a.stats().inbox.filtered == 0  # nothing unwanted reached the session
+        a.listen_to({2, 3}, ("state", "status"))
+        for _ in range(100):
+            b.publish("status", 9, {"phase": "planning"})
+            if any(e.sender == 2 and e.kind == "status" for e in a.receive(0.1)):
+                break
+        else:
+            pytest.fail("node 1 never heard node 2 after listening to it")
+
+
 # -- separate node processes ------------------------------------------------------------
 
 

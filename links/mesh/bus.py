@@ -48,11 +48,13 @@ class MeshConfig:
         inbox_capacity: size of the drop-oldest receive ring.
         observer: join without taking part (a ground station): ``node_id`` need not be a
             member and :meth:`Bus.publish` is refused.
-        vector_from: senders whose ``state``/``commit`` messages this node wants (its
-            neighbours in the communication graph); others are dropped by their key
-            expression before any decoding and counted in ``InboxStats.filtered``, not
-            as rejections. None (default) wants every member's; an empty set none (a
-            ground station watching status only).
+        vector_from: senders whose messages of ``filter_kinds`` this node wants (its
+            neighbours in the communication graph). The Zenoh bus subscribes to their
+            keys only; any other such message that still arrives is dropped by its key
+            expression before decoding and counted in ``InboxStats.filtered``, not as a
+            rejection. None (default) wants every member's; an empty set none (a ground
+            station watching status only).
+        filter_kinds: the kinds ``vector_from`` applies to (default state and commit).
     """
 
     mission: str
@@ -64,6 +66,7 @@ class MeshConfig:
     inbox_capacity: int = 1024
     observer: bool = False
     vector_from: frozenset[int] | None = None
+    filter_kinds: frozenset[str] = frozenset({"state", "commit"})
 
     def __post_init__(self) -> None:
         validate_mission(self.mission)
@@ -116,6 +119,7 @@ class Bus(ABC):
             vector_from=config.vector_from,
             keys=self.keys,
         )
+        self.inbox.set_vector_from(config.vector_from, config.filter_kinds)
         self._seq = SeqCounter()
         self._lock = threading.Condition()
         self._alive: set[int] = set()
@@ -257,13 +261,17 @@ class Bus(ABC):
                 return env.body
         raise MeshTimeoutError(f"no info from node {peer} within {timeout} s")
 
-    def listen_to(self, senders: Iterable[int] | None) -> None:
-        """Want ``state``/``commit`` messages only from ``senders`` from now on (None: all).
+    def listen_to(
+        self, senders: Iterable[int] | None, kinds: Iterable[str] = ("state", "commit")
+    ) -> None:
+        """Want messages of ``kinds`` only from ``senders`` from now on (None: from all).
 
         The others are dropped by key before decoding: a node hears its communication
         graph's neighbours, not the whole mesh, and pays for decoding only theirs.
         """
-        self.inbox.set_vector_from(None if senders is None else frozenset(senders))
+        self.inbox.set_vector_from(
+            None if senders is None else frozenset(senders), frozenset(kinds)
+        )
 
     def rejections(self) -> dict[str, int]:
         """Rejected messages by reason; every reason is present (0 if none)."""

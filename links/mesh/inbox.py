@@ -72,6 +72,7 @@ class Inbox:
         self._last_heard: dict[int, float] = {}
         self._closed = False
         self._vector_from = vector_from
+        self._filter_kinds: frozenset[str] = VECTOR_KINDS
         self._keys = keys
         self._filtered = 0
         self._waiters: set[tuple[asyncio.AbstractEventLoop, asyncio.Event]] = set()
@@ -111,10 +112,13 @@ class Inbox:
             self._last_heard[env.sender] = time.monotonic()
         return env
 
-    def set_vector_from(self, senders: frozenset[int] | None) -> None:
-        """Change whose ``state``/``commit`` messages are wanted (see the constructor)."""
+    def set_vector_from(
+        self, senders: frozenset[int] | None, kinds: frozenset[str] = VECTOR_KINDS
+    ) -> None:
+        """Change whose messages of ``kinds`` are wanted (see the constructor)."""
         with self._cond:
             self._vector_from = None if senders is None else frozenset(senders)
+            self._filter_kinds = frozenset(kinds)
 
     def _unwanted(self, key_expr: str | None) -> bool:
         """A state/commit message from a sender outside ``vector_from`` (by its key alone).
@@ -127,7 +131,7 @@ class Inbox:
             kind, sender = self._keys.parse(key_expr)
         except ValueError:
             return False
-        return kind in VECTOR_KINDS and sender not in self._vector_from
+        return kind in self._filter_kinds and sender not in self._vector_from
 
     def offer(self, payload: bytes, key_expr: str | None = None) -> Envelope | None:
         """Validate and queue ``payload``; return the envelope, or None if rejected.

@@ -8,7 +8,9 @@ addresses with ``allow_non_loopback=True`` or a JSON5 file with ``config_file=``
 is taken as written, except that keys it leaves unset get the safe defaults above.
 
 :class:`ZenohBus` declares, in this order: a callback subscriber on
-``parallax/<mission>/**`` restricted to remote origin (a node never hears itself), the
+``parallax/<mission>/**`` restricted to remote origin (a node never hears itself) — or,
+with ``MeshConfig.vector_from``, one per wanted sender and kind plus ``<kind>/*`` for the
+other kinds, so that Zenoh does not even deliver a non-neighbour's consensus traffic — the
 liveliness subscriber (with history) on ``.../alive/*``, the info queryable, one
 publisher per published kind, and last its own liveliness token, so that a peer that sees
 the token already has this node's subscriber. Callbacks only hand bytes to the
@@ -22,7 +24,8 @@ import ipaddress
 import json
 import logging
 import re
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import zenoh
@@ -134,6 +137,7 @@ class ZenohBus(Bus):
 
     def __init__(self, config: MeshConfig, zconf: zenoh.Config | None = None) -> None:
         super().__init__(config)
+        self._sub_lock = threading.Lock()
         try:
             self._session = zenoh.open(zconf if zconf is not None else zenoh_config())
         except zenoh.ZError as exc:
@@ -170,9 +174,9 @@ class ZenohBus(Bus):
             except Exception:
                 log.exception("cannot answer an info query")
 
-        self._sub = s.declare_subscriber(
-            keys.subscription, on_sample, allowed_origin=zenoh.Locality.REMOTE
-        )
+        self._on_sample = on_sample
+        self._subs: dict[str, zenoh.Subscriber] = {}
+        self._subscribe(self.config.vector_from, self.config.filter_kinds)
         self._alive_sub = s.liveliness().declare_subscriber(keys.alive_all, on_alive, history=True)
         self._queryable = None
         self._publishers: dict[str, zenoh.Publisher] = {}
@@ -191,6 +195,37 @@ class ZenohBus(Bus):
                     express=kind == "state",
                 )
             self._token = s.liveliness().declare_token(keys.alive(me))
+
+    def _wanted_keys(self, senders: frozenset[int] | None, kinds: frozenset[str]) -> set[str]:
+        """Key expressions to subscribe to: everything, or per sender for ``kinds``."""
+        if senders is None:
+            return {self.keys.subscription}
+        out = {self.keys.key(k, j) for k in sorted(kinds) for j in sorted(senders)}
+        out |= {f"{self.keys.prefix}/{k}/*" for k in PUBLISHED_KINDS if k not in kinds}
+        return out
+
+    def _subscribe(self, senders: frozenset[int] | None, kinds: frozenset[str]) -> None:
+        """Declare the missing subscribers, then drop the unneeded ones.
+
+        The per-sender expressions never overlap, so no sample is delivered twice; a
+        sender kept across the change keeps its subscriber and misses nothing.
+        """
+        want = self._wanted_keys(senders, frozenset(kinds))
+        for key in sorted(want - set(self._subs)):
+            self._subs[key] = self._session.declare_subscriber(
+                key, self._on_sample, allowed_origin=zenoh.Locality.REMOTE
+            )
+        for key in sorted(set(self._subs) - want):
+            self._subs.pop(key).undeclare()
+
+    def listen_to(
+        self, senders: Iterable[int] | None, kinds: Iterable[str] = ("state", "commit")
+    ) -> None:
+        """See :meth:`Bus.listen_to`; here the subscriptions themselves follow."""
+        super().listen_to(senders, kinds)
+        with self._sub_lock:
+            self._check_open()
+            self._subscribe(None if senders is None else frozenset(senders), frozenset(kinds))
 
     @property
     def zid(self) -> str:
