@@ -2,6 +2,7 @@
 """Set-up-and-run entry points for a fresh machine with only Python ≥ 3.11 and pip.
 
     python3 tasks.py demo    # create .venv, install the project, run the local formation demo
+                             # (19 planner nodes and 19 mock vehicles on loopback)
     python3 tasks.py test    # create .venv, install the project, run ruff and the whole test suite
 
 Extra arguments after ``test`` go to pytest (e.g. ``python3 tasks.py test -k gdop``).
@@ -18,7 +19,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent
 VENV = ROOT / ".venv"
 BIN = VENV / ("Scripts" if os.name == "nt" else "bin")
-DEMO_SCENARIO = ROOT / "sitl_configs" / "scenarios" / "paper-exp3.toml"
+DEMO_SCENARIO = ROOT / "sitl_configs" / "scenarios" / "altitude-exp3.toml"
+DEMO_OUT = ROOT / "out"
 
 
 def run(*cmd: str | os.PathLike[str]) -> None:
@@ -51,7 +53,11 @@ def main(argv: list[str]) -> int:
     setup()
     try:
         if argv[0] == "demo":
-            run(BIN / "parallax", "check", DEMO_SCENARIO, *argv[1:])
+            # 19 planner nodes and 19 mock vehicles on loopback; exits 0 only when every
+            # vehicle's mission was read back and matched
+            DEMO_OUT.mkdir(exist_ok=True)
+            run(BIN / "parallax", "swarm", DEMO_SCENARIO, "--json", DEMO_OUT / "demo.json",
+                *argv[1:])
         else:
             lint = [
                 p
