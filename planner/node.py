@@ -247,13 +247,7 @@ def plan_document(epoch: Epoch, x: np.ndarray, round_: int, node_id: int) -> dic
         "x": [float(v) for v in x],
         "gdop_m": gdop_m,
         "gdop_bound_m": bound_m,
-        "target_enu_m": [float(v) for v in scenario.target_enu_m],
-        "layer_axis": scenario.layer_axis
-        if isinstance(scenario.layer_axis, str)
-        else list(scenario.layer_axis),
-        "error_model": scenario.error_model,
-        "origin": planfile.origin_json(scenario),
-        "layers": planfile.layers_json(formation),
+        **planfile.scenario_json(scenario, formation),
         "uavs": planfile.uavs_json(scenario, formation, positions),
         "members": list(epoch.members),
         "epoch": epoch.number,

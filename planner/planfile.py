@@ -21,6 +21,18 @@ def origin_json(scenario: Scenario) -> dict[str, float]:
     return {"lat_deg": o.lat_deg, "lon_deg": o.lon_deg, "alt_m": o.alt_m}
 
 
+def scenario_json(scenario: Scenario, formation: fm.Formation) -> dict[str, Any]:
+    """The scenario fields every plan document carries (check, plan, node, swarm)."""
+    axis = scenario.layer_axis
+    return {
+        "target_enu_m": [float(v) for v in scenario.target_enu_m],
+        "layer_axis": axis if isinstance(axis, str) else list(axis),
+        "error_model": scenario.error_model,
+        "origin": origin_json(scenario),
+        "layers": layers_json(formation),
+    }
+
+
 def layers_json(formation: fm.Formation) -> list[dict[str, Any]]:
     return [
         {

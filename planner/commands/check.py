@@ -38,15 +38,10 @@ def check_report(scenario: Scenario) -> dict[str, Any]:
     sep, _, _ = fm.min_separation(np.array([positions[i] for i in ids]))
     return {
         "scenario": scenario.name,
-        "origin": planfile.origin_json(scenario),
-        "target_enu_m": [float(v) for v in scenario.target_enu_m],
-        "layer_axis": scenario.layer_axis
-        if isinstance(scenario.layer_axis, str)
-        else list(scenario.layer_axis),
+        **planfile.scenario_json(scenario, formation),
         "safe_separation_m": scenario.safe_separation_m,
         "baseline_m": scenario.baseline_m,
         "min_separation_m": scenario.min_separation_m,
-        "layers": planfile.layers_json(formation),
         "paper_optimum": {
             "x": [float(v) for v in x],
             "uavs": planfile.uavs_json(scenario, formation, positions),
@@ -54,7 +49,6 @@ def check_report(scenario: Scenario) -> dict[str, Any]:
             "closest_pair_m": sep,
         },
         "gdop_bound_m": bound_m,
-        "error_model": scenario.error_model,
     }
 
 

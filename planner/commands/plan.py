@@ -132,13 +132,7 @@ def plan_report(
         "cost": problem.global_cost(x),
         "closest_pair_m": closest,
         "min_separation_m": scenario.min_separation_m,
-        "target_enu_m": [float(v) for v in scenario.target_enu_m],
-        "layer_axis": scenario.layer_axis
-        if isinstance(scenario.layer_axis, str)
-        else list(scenario.layer_axis),
-        "error_model": scenario.error_model,
-        "origin": planfile.origin_json(scenario),
-        "layers": planfile.layers_json(problem.formation),
+        **planfile.scenario_json(scenario, problem.formation),
         "uavs": uavs,
         "alive": list(res.alive),
         "link_loss": link_loss,
