@@ -7,15 +7,17 @@ For N = 6 and 19 the paper's scenarios (``paper-exp1``, ``paper-exp3``) are used
 larger N a synthetic scenario is generated as TOML text and parsed by the scenario module:
 layers of equal count 1.5 km apart along the first axis from 25 km, UAVs scattered near a
 ring of 1.3 ρ_lo, and a connected mesh — a ring in every layer, two seeded random chords
-per UAV inside its layer, and every tenth UAV linked to the next layer.
+per UAV inside its layer, and every UAV linked to the UAV at the same angular position in
+the next layer (1.5 km away). With only every tenth UAV linked across layers the `paper`
+objective's copies mix so slowly that 100 UAVs commit (through the agreement's fallback)
+with copies still 20 % apart; one cross-layer link per UAV fixes that.
 
 Figures printed per (N, objective), DSSPA in process with no link loss, traces off:
 
 - rounds: rounds until every node has committed the same plan and the first round at
   which every node had converged (its own step and its disagreement with its neighbours
-  under the tolerance for ``patience`` rounds); committing takes a further hold of
-  2 W diam(G) rounds (:func:`planner.graphs.commit_hold`) in which the best proposal
-  must stay unchanged;
+  under the tolerance for ``patience`` rounds); committing takes a further hold
+  (:func:`planner.graphs.commit_hold`) in which the best proposal must stay unchanged;
 - wall: wall time of the whole simulation to commit (all N nodes, one process), per
   round, and of a second run stopped at the round every node had converged;
 - bytes/node/round: JSON size of the message a node sends per round
@@ -119,7 +121,7 @@ def synthetic_toml(n: int, *, per_layer: int | None = None, seed: int = 0) -> st
                     if j != k:
                         edges.add(tuple(sorted((ids[k], ids[j]))))
     for a, b in itertools.pairwise(ids_by_layer):
-        for k in range(0, len(a), 10):
+        for k in range(len(a)):
             edges.add((a[k], b[min(len(b) - 1, k * len(b) // len(a))]))
     edge_text = ", ".join(f"[{a}, {b}]" for a, b in sorted(edges) if a != b)
     lines += [
