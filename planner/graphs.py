@@ -204,6 +204,21 @@ def check_joint_connectivity(schedule: Schedule, rounds: int) -> None:
             f"the base graph among the surviving UAVs is not connected: {bad} cannot reach "
             f"UAV {min(last)} (Assumption 1 cannot hold)",
         )
+    if hop_delay(schedule) == 1:
+        # Nothing is ever dropped: every round graph is the base graph among the nodes
+        # alive, so a block is strongly connected (both ways) iff the base graph among
+        # its survivors is connected; those change only at the kills.
+        undirected = [e for a, b in schedule.edges for e in ((a, b), (b, a))]
+        for when in sorted({r for r in schedule.model.kills.values() if 0 <= r < rounds}):
+            alive = survivors(schedule, when)
+            bad = unreachable(alive, undirected)
+            if bad:
+                raise ScenarioError(
+                    "comm",
+                    f"Assumption 1 fails from round {when}: the base graph among the UAVs "
+                    f"still alive does not connect UAVs {bad} with UAV {min(alive)}",
+                )
+        return
     w = schedule.window
     for start in range(0, rounds, w):
         stop = min(start + w, rounds)

@@ -118,3 +118,21 @@ def test_commit_hold_is_twice_diameter_times_hop_delay():
     assert graphs.commit_hold(sch, 100) == 2 * d  # lossless: a hop per round
     lossy = graphs.build_schedule(sc, drop_probability=0.3)
     assert graphs.commit_hold(lossy, 100) == 2 * d * sc.comm.window
+
+
+def test_lossless_check_catches_a_cut_that_a_later_failure_hides():
+    """Path 1-2-3-…: killing 2 cuts 1 off at round 5; a later kill of 1 leaves the end
+    connected, so only the check at each kill can see the cut."""
+    sc = _load("paper-exp1")  # 6 UAVs
+    path = tuple((i, i + 1) for i in range(1, 6))
+    cut = _with_comm(sc, edges=path, drop_probability=0.0, failures=(Failure(2, 5), Failure(1, 20)))
+    sch = graphs.build_schedule(cut)
+    assert graphs.hop_delay(sch) == 1  # the lossless shortcut is the one under test
+    with pytest.raises(ScenarioError, match="from round 5"):
+        graphs.check_joint_connectivity(sch, 100)
+    harmless = _with_comm(sc, edges=path, drop_probability=0.0, failures=(Failure(1, 5),))
+    graphs.check_joint_connectivity(graphs.build_schedule(harmless), 100)
+    # the general (lossy) path reaches the same verdict on the same failures
+    lossy = graphs.build_schedule(_with_comm(cut, drop_probability=0.01), seed=4)
+    with pytest.raises(ScenarioError):
+        graphs.check_joint_connectivity(lossy, 100)
