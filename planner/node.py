@@ -308,6 +308,7 @@ class Node:
         self._carry: list[Any] = []
         self._status_number = 0
         self._vehicle_info: dict[str, Any] | None = None
+        self._start_enu: list[float] | None = None
 
     # -- public --------------------------------------------------------------------
 
@@ -358,11 +359,12 @@ class Node:
         if self.options.position_source == "vehicle":
             if own_position is None:
                 raise PlannerError("position_source is 'vehicle' but no vehicle is configured")
-            current = self.scenario.initial_positions()
-            current[self.me] = own_position
+            self._start_enu = [float(v) for v in own_position]
         await self._join()
         if self._stop.is_set():
             return
+        if self._start_enu is not None:
+            current = await self._gather_start_positions()
         while not self._stop.is_set():
             # the epoch's number is the count of members lost: the same on every survivor
             epoch_no = len(self.scenario.uav_ids) - len(self._members)
@@ -439,10 +441,37 @@ class Node:
         self.status.joined_s = self._clock()
         log.info("UAV %d: all %d members joined", self.me, len(members))
 
+    async def _gather_start_positions(self) -> dict[int, np.ndarray]:
+        """Every member's vehicle position, asked over the info queryables.
+
+        With ``position_source = "vehicle"`` the problem depends on where every UAV is
+        now, and every node must build the same problem: each asks all the others (the
+        answers are the numbers they publish, so all nodes hold the same floats).
+        """
+        assert self.bus is not None and self._start_enu is not None
+        current = {self.me: np.array(self._start_enu)}
+        deadline = self._clock() + self.options.join_timeout_s
+        for peer in sorted(set(self.scenario.uav_ids) - {self.me}):
+            while True:
+                try:
+                    info = await asyncio.to_thread(self.bus.get_info, peer, 1.0)
+                except MeshError:
+                    info = {}
+                start = info.get("start_enu_m")
+                if isinstance(start, list) and len(start) == 3:
+                    current[peer] = np.array([float(v) for v in start])
+                    break
+                if self._clock() > deadline or self._stop.is_set():
+                    raise PlannerError(f"UAV {peer} did not tell its start position in time")
+                await asyncio.sleep(0.1)
+        log.info("UAV %d: planning from the vehicles' own positions", self.me)
+        return current
+
     def _info(self) -> dict[str, Any]:
         """What the node answers on its info queryable (the ground station asks for it)."""
         return {
             "vehicle_state": self._vehicle_info,
+            "start_enu_m": self._start_enu,
             "plan": self.plan_doc,
             "node": self.me,
             "mission": self.scenario.name,

@@ -50,6 +50,7 @@ class SwarmOptions:
     round_timeout_s: float = 2.0
     kill: tuple[tuple[int, float], ...] = ()  # (uav id, seconds after all joined)
     linger_s: float = 0.0  # keep the formation up this long after it finished
+    position_source: str = "scenario"
 
 
 @dataclass
@@ -188,6 +189,8 @@ def run_swarm(
                 str(state_dir),
                 "--round-timeout",
                 str(options.round_timeout_s),
+                "--position",
+                options.position_source,
                 "--join-timeout",
                 str(max(30.0, options.timeout_s / 2)),
             ]

@@ -101,7 +101,8 @@ class Inbox:
             with self._cond:
                 self._from_self += 1
             raise WireError(Reason.GARBAGE, "message from this node itself")
-        if not self._model.accepts(env.sender, self._node_id, env.round):
+        # the link model shapes the rounds' traffic; an info reply answers a query
+        if env.kind != "info" and not self._model.accepts(env.sender, self._node_id, env.round):
             self._count(Reason.DROPPED_BY_LINK_MODEL)
             raise WireError(Reason.DROPPED_BY_LINK_MODEL, f"{env.sender}→{self._node_id}")
         if self._spec.key is not None and not self._replay.accept(env):

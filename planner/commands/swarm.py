@@ -52,6 +52,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="S",
         help="keep the formation up S seconds after it finished (for a preview)",
     )
+    p.add_argument(
+        "--position",
+        choices=("scenario", "vehicle"),
+        default="scenario",
+        help="plan from the scenario's start positions or the vehicles' own",
+    )
     p.add_argument("--workdir", type=Path, metavar="DIR", help="logs and stored plans here")
     p.add_argument("--json", type=Path, metavar="FILE", help="write the summary as JSON")
     p.set_defaults(func=run)
@@ -70,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
         round_timeout_s=args.round_timeout,
         kill=tuple(args.kill),
         linger_s=args.linger,
+        position_source=args.position,
     )
     result = run_swarm(args.scenario, options, show=lambda line: print(line, file=sys.stderr))
     print(describe(result))
