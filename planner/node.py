@@ -79,6 +79,8 @@ class NodeOptions:
         join_timeout_s: how long to wait for the other members at start.
         round_timeout_s: how long to wait for a round's expected messages.
         peer_timeout_s: silence after which a member without liveliness is lost.
+        round_period_s: least wall time of a round (pacing, e.g. to spare the radio);
+            0 runs rounds as fast as the messages arrive. It never changes the plan.
         status_period_s: period of the status messages.
         max_rounds: round limit per epoch (default: the scenario's).
         zenoh_config_file: a JSON5 Zenoh configuration for the field (endpoints unchecked).
@@ -100,6 +102,7 @@ class NodeOptions:
     join_timeout_s: float = 30.0
     round_timeout_s: float = 2.0
     peer_timeout_s: float = 3.0
+    round_period_s: float = 0.0
     status_period_s: float = 0.25
     max_rounds: int | None = None
     zenoh_config_file: Path | None = None
@@ -508,6 +511,7 @@ class Node:
             if self._stop.is_set():
                 return "stopped"
             self._publish_state(epoch, msg)
+            round_started = self._clock()
             expected = {
                 j
                 for j in neighbours
@@ -534,6 +538,10 @@ class Node:
                 self._members = tuple(j for j in self._members if j not in lost)
                 log.warning("UAV %d: lost members %s; re-planning", me, sorted(lost))
                 return "replan"
+            pause = self.options.round_period_s - (self._clock() - round_started)
+            if pause > 0:
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(self._stop.wait(), pause)
             inbox = _latest_before(pending, t)
             state, msg = dsspa.step(state, inbox, t, problem=problem, config=config)
             self._report(epoch, state, t)

@@ -137,9 +137,19 @@ def test_garbage_forged_and_replayed_messages_are_counted_and_the_plan_is_right(
 def test_a_killed_node_is_replanned_around(tmp_path):
     path = SCENARIOS / "paper-exp2.toml"
     victim = 4
-    with NodeFormation(
-        path, tmp_path, extra=["--objective", "crlb", "--link-loss", "0.2", "--peer-timeout", "1.5"]
-    ) as form:
+    # rounds paced at 50 ms (pacing never changes the plan): the run lasts seconds, so the
+    # kill lands mid-run however fast the machine is
+    extra = [
+        "--objective",
+        "crlb",
+        "--link-loss",
+        "0.2",
+        "--peer-timeout",
+        "1.5",
+        "--round-period",
+        "0.05",
+    ]
+    with NodeFormation(path, tmp_path, extra=extra) as form:
         started = form.wait(
             lambda o: all(
                 o.statuses.get(i, {}).get("round", -1) >= 3 and not o.statuses[i].get("committed")

@@ -87,6 +87,7 @@ def test_bad_node_config_names_the_field(tmp_path, text, field, reason):
         (("--scenario", str(SCENARIO)), "--id"),
         (("--scenario", str(SCENARIO), "--id", "1", "--round-timeout", "0"), "round_timeout_s"),
         (("--scenario", str(SCENARIO), "--id", "1", "--link-loss", "1.0"), "link_loss"),
+        (("--scenario", str(SCENARIO), "--id", "1", "--round-period", "-1"), "round_period_s"),
     ],
 )
 def test_bad_flags_name_the_field(argv, field):

@@ -73,6 +73,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--join-timeout", dest="join_timeout_s", type=float, metavar="S")
     p.add_argument("--round-timeout", dest="round_timeout_s", type=float, metavar="S")
     p.add_argument("--peer-timeout", dest="peer_timeout_s", type=float, metavar="S")
+    p.add_argument(
+        "--round-period",
+        dest="round_period_s",
+        type=float,
+        metavar="S",
+        help="least wall time per round (pacing); 0: as fast as messages arrive",
+    )
     p.add_argument("--max-rounds", type=int, metavar="N")
     p.add_argument("--zenoh-config", dest="zenoh_config_file", type=Path, metavar="JSON5")
     p.add_argument("--allow-non-loopback", action="store_true", default=None)
@@ -97,6 +104,7 @@ _CONFIG_KEYS = {
     "join_timeout_s": float,
     "round_timeout_s": float,
     "peer_timeout_s": float,
+    "round_period_s": float,
     "max_rounds": int,
     "zenoh_config_file": str,
     "allow_non_loopback": bool,
@@ -177,6 +185,8 @@ def options_from_args(args: argparse.Namespace) -> tuple[Path, NodeOptions]:
     for k in ("join_timeout_s", "round_timeout_s", "peer_timeout_s"):
         if k in merged and not merged[k] > 0:
             raise ScenarioError(k, f"must be > 0, got {merged[k]}")
+    if merged.get("round_period_s", 0.0) < 0:
+        raise ScenarioError("round_period_s", f"must be ≥ 0, got {merged['round_period_s']}")
     if "link_loss" in merged and not 0.0 <= merged["link_loss"] < 1.0:
         raise ScenarioError("link_loss", f"must be in [0, 1), got {merged['link_loss']}")
     return scenario_path, NodeOptions(node_id=node_id, key=key, **merged)
