@@ -629,23 +629,21 @@ class Node:
     def _lost_members(
         self, epoch: Epoch, last_heard: dict[int, float], neighbours: list[int]
     ) -> set[int]:
-        """Members silent past the peer timeout whose liveliness token is gone."""
+        """Members whose liveliness token is gone and that have been silent past the peer
+        timeout — for a neighbour, whose messages the rounds wait for, past a round timeout
+        if that is shorter."""
         assert self.bus is not None
         alive = self.bus.alive()
         now = self._clock()
+        peer, round_ = self.options.peer_timeout_s, self.options.round_timeout_s
+
+        def silent_for(j: int) -> float:
+            return min(peer, round_) if j in neighbours else peer
+
         return {
             j
             for j in epoch.members
-            if j != self.me
-            and j not in alive
-            and now - last_heard.get(j, now) > self.options.peer_timeout_s
-        } | {
-            j
-            for j in epoch.members
-            if j != self.me
-            and j not in alive
-            and j in neighbours
-            and now - last_heard.get(j, now) > self.options.round_timeout_s
+            if j != self.me and j not in alive and now - last_heard.get(j, now) > silent_for(j)
         }
 
     def _neighbours_done(self, neighbours: list[int]) -> bool:
