@@ -208,7 +208,10 @@ def run_swarm(
             nodes[uid] = ChildProcess(f"node{uid}", cmd, workdir / "logs" / f"node{uid}.log", env)
         from links.mesh.zenoh_bus import ZenohBus, zenoh_config
 
-        observer_bus = ZenohBus(observer_config(scenario, key), zenoh_config(connect=[seed_ep]))
+        # every node's endpoint: the ground station joins through whichever is up first
+        # (Zenoh retries an endpoint that is not listening yet with a growing back-off)
+        endpoints = [f"tcp/127.0.0.1:{ports[uid]}" for uid in scenario.uav_ids]
+        observer_bus = ZenohBus(observer_config(scenario, key), zenoh_config(connect=endpoints))
         obs = Observer(scenario, observer_bus)
         finished = _watch(scenario, obs, nodes, options, show)
         statuses = dict(obs.statuses)

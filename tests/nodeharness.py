@@ -83,7 +83,8 @@ class NodeFormation:
                     {"PYTHONUNBUFFERED": "1", **_env()},
                 )
             self.bus = ZenohBus(
-                observer_config(self.scenario, self.key), zenoh_config(connect=[self.seed_ep])
+                observer_config(self.scenario, self.key),
+                zenoh_config(connect=[f"tcp/127.0.0.1:{p}" for p in self.ports.values()]),
             )
             self.observer = Observer(self.scenario, self.bus)
         except BaseException:

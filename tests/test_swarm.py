@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 import pytest
@@ -34,6 +35,18 @@ UAV_FIELDS = {"id", "layer", "enu_m", "lat_deg", "lon_deg", "alt_m", "sigma_rad"
 
 def _cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "planner.cli", *args]
+
+
+def _read_until(stream: IO[str], pattern: str, timeout: float) -> re.Match[str] | None:
+    """Read lines of ``stream`` until one matches ``pattern`` (the demo prints every second)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = stream.readline()
+        if not line:
+            return None
+        if m := re.search(pattern, line):
+            return m
+    return None
 
 
 def _children_of_logs(workdir: Path) -> int:
@@ -97,14 +110,9 @@ def test_preview_against_a_running_swarm_writes_pictures_and_qgc_plans(tmp_path)
         cwd=ROOT,
     )
     try:
-        seed = None
-        deadline = time.monotonic() + 120
-        while seed is None and time.monotonic() < deadline:
-            line = swarm.stderr.readline()
-            m = re.search(r"Zenoh seed (tcp/127\.0\.0\.1:\d+)", line)
-            if m:
-                seed = m.group(1)
-        assert seed is not None
+        m = _read_until(swarm.stderr, r"Zenoh seed (tcp/127\.0\.0\.1:\d+)", 120.0)
+        assert m is not None
+        seed = m.group(1)
         out = tmp_path / "preview"
         preview = subprocess.run(
             _cli(
@@ -138,6 +146,8 @@ def test_preview_against_a_running_swarm_writes_pictures_and_qgc_plans(tmp_path)
             assert qgc["mission"]["plannedHomePosition"][2] == pytest.approx(
                 plan["origin"]["alt_m"], abs=0.01
             )
+        # the demo has seen every mission verified and now lingers: end it as a user would
+        assert _read_until(swarm.stderr, r"formation stays up", 240.0) is not None
     finally:
         if swarm.poll() is None:
             swarm.send_signal(signal.SIGINT)
