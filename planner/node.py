@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import hashlib
 import json
 import logging
 import math
@@ -48,7 +49,7 @@ from links.mesh.errors import MeshError
 from planner import dsspa, graphs, planfile
 from planner.errors import PlannerError, ScenarioError
 from planner.objectives import Problem, build_problem
-from planner.scenario import Scenario, build_formation, without_uavs
+from planner.scenario import Scenario, without_uavs
 from planner.simulate import make_config
 
 log = logging.getLogger("parallax.node")
@@ -231,15 +232,13 @@ def build_epoch(
 
 def plan_digest(plan: tuple[int, ...]) -> str:
     """A short digest of a committed (quantised) plan, for status and comparison."""
-    import hashlib
-
     return hashlib.blake2b(json.dumps(list(plan)).encode(), digest_size=8).hexdigest()
 
 
 def plan_document(epoch: Epoch, x: np.ndarray, round_: int, node_id: int) -> dict[str, Any]:
     """The committed plan in the fields of ``parallax plan``'s JSON."""
     scenario, problem = epoch.scenario, epoch.problem
-    formation = build_formation(scenario)
+    formation = problem.formation  # built from this epoch's scenario already
     positions = problem.positions(x)
     gdop_m, bound_m = planfile.plan_gdop(scenario, positions)
     return {
