@@ -17,7 +17,7 @@ Figures printed per (N, objective), DSSPA in process with no link loss, traces o
 - rounds: rounds until every node has committed the same plan and the first round at
   which every node had converged (its own step and its disagreement with its neighbours
   under the tolerance for ``patience`` rounds); committing takes a further hold
-  (:func:`planner.graphs.commit_hold`) in which the best proposal must stay unchanged;
+  (:func:`planner.core.graphs.commit_hold`) in which the best proposal must stay unchanged;
 - wall: wall time of the whole simulation to commit (all N nodes, one process), per
   round, and of a second run stopped at the round every node had converged;
 - bytes/node/round: JSON size of the message a node sends per round
@@ -48,12 +48,12 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.mayfly import solve_mayfly
-from planner.objectives import build_problem
-from planner.pso import solve_pso
-from planner.reference import solve_reference
+from planner.core.baselines.mayfly import solve_mayfly
+from planner.core.baselines.pso import solve_pso
+from planner.core.baselines.reference import solve_reference
+from planner.core.objectives import build_problem
+from planner.runtime.simulate import run_scenario
 from planner.scenario import Scenario, load_scenario, parse_scenario
-from planner.simulate import run_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"
 PAPER = {6: "paper-exp1", 9: "paper-exp2", 19: "paper-exp3"}
@@ -183,8 +183,8 @@ def bench_convergence(
 
 def outgoing_bytes(n: int, objective: str) -> tuple[float, int]:
     """Mean and max JSON size of one round's outgoing messages after a few rounds."""
-    from planner import dsspa, graphs
-    from planner.simulate import make_config
+    from planner.core import dsspa, graphs
+    from planner.runtime.simulate import make_config
 
     sc = scenario_for(n)
     problem = build_problem(sc, objective=objective)

@@ -17,7 +17,7 @@ import statistics
 import sys
 from pathlib import Path
 
-from planner.swarm import SwarmOptions, run_swarm
+from planner.apps.swarm import SwarmOptions, run_swarm
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from planner import formation as fm
+from planner.core import formation as fm
+from planner.core.frames import GeodeticOrigin, axis_vector, geodetic_to_enu, layer_basis
 from planner.errors import GeometryError, ScenarioError
-from planner.frames import GeodeticOrigin, axis_vector, geodetic_to_enu, layer_basis
 
 ERROR_MODELS = ("isotropic", "azel")
 OBJECTIVES = ("paper", "crlb")

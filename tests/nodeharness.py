@@ -11,9 +11,9 @@ from typing import Any
 
 from links.mesh.probe import free_loopback_port
 from links.mesh.zenoh_bus import ZenohBus, zenoh_config
-from planner.groundstation import Observer, observer_config
+from planner.apps.swarm import ChildProcess
+from planner.runtime.groundstation import Observer, observer_config
 from planner.scenario import Scenario, load_scenario
-from planner.swarm import ChildProcess
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "sitl_configs" / "scenarios"

@@ -64,7 +64,8 @@ def _imports(path: Path) -> set[str]:
 
 
 def _existing_core() -> list[Path]:
-    return [ROOT / "planner" / f"{m}.py" for m in CORE if (ROOT / "planner" / f"{m}.py").exists()]
+    found = {p.stem: p for p in (ROOT / "planner" / "core").rglob("*.py")}
+    return [found[m] for m in CORE if m in found]
 
 
 def test_core_modules_exist():
@@ -78,7 +79,11 @@ def test_core_is_pure(path):
         assert top in ALLOWED_TOP, f"{path.name} imports {name}"
         if top == "planner":
             # planner.scenario holds the validated, frozen configuration (parsing is pure)
-            allowed = name.split(".")[1] in CORE or name in ("planner.errors", "planner.scenario")
+            allowed = name.split(".")[-1] in CORE or name in (
+                "planner.errors",
+                "planner.scenario",
+                "planner.core",
+            )
             assert allowed, f"{path.name}: {name}"
         if top == "links":
             assert name in ALLOWED_LINKS, f"{path.name} imports {name}"

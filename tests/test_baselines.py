@@ -8,10 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner import formation as fm
-from planner.mayfly import minimize_mayfly, solve_mayfly
-from planner.objectives import build_problem
-from planner.pso import (
+from planner.core import formation as fm
+from planner.core.baselines.mayfly import minimize_mayfly, solve_mayfly
+from planner.core.baselines.pso import (
     CONVERGED,
     MAX_EVALUATIONS,
     MAX_ITERATIONS,
@@ -20,7 +19,8 @@ from planner.pso import (
     minimize_pso,
     solve_pso,
 )
-from planner.reference import solve_reference
+from planner.core.baselines.reference import solve_reference
+from planner.core.objectives import build_problem
 from planner.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from planner import bearings, gdop
+from planner.core import bearings, gdop
+from planner.core.frames import layer_basis
 from planner.errors import GeometryError
-from planner.frames import layer_basis
 
 BASIS = layer_basis("up")
 TARGET = np.array([10_000.0, 10_000.0, 10_000.0])

@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner import dsspa, graphs
-from planner import formation as fm
-from planner import simulate as sm
-from planner.objectives import build_problem
-from planner.reference import solve_reference
+from planner.core import dsspa, graphs
+from planner.core import formation as fm
+from planner.core.baselines.reference import solve_reference
+from planner.core.objectives import build_problem
+from planner.runtime import simulate as sm
 from planner.scenario import Outage, load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"

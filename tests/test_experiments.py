@@ -9,7 +9,7 @@ import pytest
 
 matplotlib.use("Agg")
 
-from planner import experiments as ex
+from planner.apps import experiments as ex
 from planner.cli import main
 
 

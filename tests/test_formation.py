@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from planner import formation as fm
+from planner.core import formation as fm
+from planner.core.frames import layer_basis
 from planner.errors import GeometryError
-from planner.frames import layer_basis
 
 TARGET = np.array([10_000.0, 10_000.0, 10_000.0])
 

@@ -6,7 +6,7 @@ import numpy as np
 import pymap3d
 import pytest
 
-from planner import frames
+from planner.core import frames
 from planner.errors import GeometryError
 
 AXES = ["up", "east", "north", (0.3, -0.2, 0.9), (1.0, 1.0, 0.0)]

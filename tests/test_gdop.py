@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from planner import gdop
-from planner.frames import layer_basis
+from planner.core import gdop
+from planner.core.frames import layer_basis
 
 AXIS = layer_basis("up")[:, 2]
 
@@ -56,7 +56,7 @@ def test_isotropic_information_closed_form():
 
 def test_azel_information_matches_finite_difference_jacobian():
     rng = np.random.default_rng(13)
-    from planner.bearings import measure
+    from planner.core.bearings import measure
 
     basis = layer_basis((0.1, 0.2, 1.0))
     s = rng.uniform(-5e3, 5e3, (4, 3))

@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 
 from links.mesh.linkmodel import link_up
-from planner import graphs
-from planner import simulate as sm
+from planner.core import graphs
 from planner.errors import ScenarioError
+from planner.runtime import simulate as sm
 from planner.scenario import Failure, Outage, load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"

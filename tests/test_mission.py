@@ -12,9 +12,9 @@ from pymavlink import mavutil
 
 from links.mavlink.items import MissionItem, e7_to_deg
 from links.mavlink.link import GlobalPosition, HomePosition
+from planner.core.frames import GeodeticOrigin
 from planner.errors import ScenarioError
-from planner.frames import GeodeticOrigin
-from planner.mission import (
+from planner.plan.mission import (
     MissionBuildError,
     altitude_from_frame,
     altitude_to_frame,

@@ -18,7 +18,7 @@ from nodeharness import SCENARIOS, NodeFormation, wait_for
 from sockcheck import multicast_groups, violations
 
 from links.mesh.wire import WIRE_VERSION, canonical
-from planner.simulate import run_scenario
+from planner.runtime.simulate import run_scenario
 
 pytestmark = pytest.mark.slow
 

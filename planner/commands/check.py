@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from planner import formation as fm
-from planner import planfile
+from planner.core import formation as fm
+from planner.plan import planfile
 from planner.scenario import Scenario, build_formation, load_scenario
 
 

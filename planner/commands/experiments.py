@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-# planner.experiments (matplotlib, the simulator) is imported when the command runs,
+# planner.apps.experiments (matplotlib, the simulator) is imported when the command runs,
 # so that ``parallax --help`` stays light.
 EXPERIMENT_NUMBERS = (1, 2, 3)
 
@@ -51,7 +51,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from planner import experiments as ex
+    from planner.apps import experiments as ex
 
     numbers = tuple(sorted(set(args.experiment or EXPERIMENT_NUMBERS)))
     start = time.perf_counter()

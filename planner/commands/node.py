@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from planner.errors import ScenarioError
-from planner.node import Node, NodeOptions
+from planner.runtime.node import Node, NodeOptions
 from planner.scenario import Scenario, load_scenario
 
 if TYPE_CHECKING:

@@ -1,7 +1,7 @@
 """``parallax plan SCENARIO``: plan the formation with DSSPA, every node simulated in-process.
 
 Runs one node state per UAV through the same step function the onboard node uses
-(:func:`planner.dsspa.step`) over the scenario's time-varying communication graph, until
+(:func:`planner.core.dsspa.step`) over the scenario's time-varying communication graph, until
 every surviving node has committed the same plan; prints a summary and optionally writes
 the plan as JSON. Exit status 0 when one plan was committed, 1 when not (the JSON then
 holds the lowest surviving node's estimate with ``converged: false``), 2 on errors.
@@ -19,15 +19,16 @@ from typing import Any
 
 import numpy as np
 
-from planner import formation as fm
-from planner import gdop, planfile
+from planner.core import formation as fm
+from planner.core import gdop
 from planner.errors import PlannerError
+from planner.plan import planfile
+from planner.runtime.simulate import Run, run_scenario
 from planner.scenario import OBJECTIVES, PAPER_FORMS, Scenario, load_scenario
-from planner.simulate import Run, run_scenario
 
 
 class ReferenceUnavailableError(PlannerError):
-    """``--reference`` was asked for but :mod:`planner.reference` cannot be used."""
+    """``--reference`` was asked for but :mod:`planner.core.baselines.reference` cannot be used."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -59,7 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--reference",
         action="store_true",
-        help="also solve the centralised reference (planner.reference) and compare",
+        help="also solve the centralised reference (planner.core.baselines.reference) and compare",
     )
     p.add_argument("--json", type=Path, metavar="FILE", help="write the plan as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
@@ -79,13 +80,14 @@ def _failures(specs: list[str]) -> list[tuple[int, int]]:
 
 def _reference(run: Run) -> dict[str, Any]:
     try:
-        from planner import reference
+        from planner.core.baselines import reference
     except ImportError as exc:  # pragma: no cover - depends on the baselines work
         raise ReferenceUnavailableError(
-            f"--reference needs planner.reference.solve_reference, not available: {exc}"
+            f"--reference needs planner.core.baselines.reference.solve_reference, "
+            f"not available: {exc}"
         ) from None
     if not hasattr(reference, "solve_reference"):  # pragma: no cover
-        raise ReferenceUnavailableError("planner.reference has no solve_reference")
+        raise ReferenceUnavailableError("planner.core.baselines.reference has no solve_reference")
     res = reference.solve_reference(run.problem, seed=0)
     return {
         "gdop_m": float(res.gdop_m),

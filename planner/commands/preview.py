@@ -42,7 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from planner import preview
+    from planner.apps import preview
 
     scenario = load_scenario(args.scenario)
     if args.plan is not None:

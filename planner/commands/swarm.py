@@ -13,7 +13,7 @@ import secrets
 import sys
 from pathlib import Path
 
-from planner.swarm import SwarmOptions, describe, run_swarm
+from planner.apps.swarm import SwarmOptions, describe, run_swarm
 
 
 def _kill(text: str) -> tuple[int, float]:

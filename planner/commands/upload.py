@@ -16,7 +16,7 @@ from links.mavlink.backends import BACKENDS, open_vehicle
 from links.mavlink.errors import MavlinkError
 from links.mavlink.link import upload_and_verify
 from links.mavlink.protocol import Timeouts
-from planner.mission import ALTITUDE_FRAMES, build_mission, load_plan
+from planner.plan.mission import ALTITUDE_FRAMES, build_mission, load_plan
 
 
 def _positive(text: str) -> float:
@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
                 loiter_radius_m=args.loiter_radius,
             )
             if args.qgc is not None:
-                from planner.qgc import write_plan
+                from planner.plan.qgc import write_plan
 
                 write_plan(args.qgc, items, home, autopilot=info.autopilot)
                 print(f"wrote {args.qgc}")

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from planner.frames import layer_basis
+from planner.core.frames import layer_basis
 
 
 def _pyplot() -> Any:

@@ -1,7 +1,7 @@
-"""In-process simulation: N node states through :func:`planner.dsspa.step` over a schedule.
+"""In-process simulation: N node states through :func:`planner.core.dsspa.step` over a schedule.
 
 Round t: every node alive at t absorbs the round t − 1 messages that the schedule
-delivers to it (:meth:`planner.graphs.Schedule.delivers`, decided by the message's round),
+delivers to it (:meth:`planner.core.graphs.Schedule.delivers`, decided by the message's round),
 steps, and broadcasts. The run stops when every surviving node has committed, or at
 ``max_rounds``. Nothing here reads clocks or writes anything; progress goes to an
 optional callback.
@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner import agreement as ag
-from planner import dsspa, graphs
-from planner.objectives import Problem, build_problem
+from planner.core import agreement as ag
+from planner.core import dsspa, graphs
+from planner.core.objectives import Problem, build_problem
 from planner.scenario import Scenario
 
 SUCCESS = 0
@@ -45,7 +45,7 @@ class Traces:
         global_estimate: node i's estimate of the global cost: Σ_j f_j at its copy x_i with
             its own target estimate ``(R, N)`` (NaN where not recorded / dead).
         global_cost: the true global cost at node i's copy ``(R, N)``.
-        disagreement: max over nodes of :func:`planner.dsspa.distance` to the lowest alive
+        disagreement: max over nodes of :func:`planner.core.dsspa.distance` to the lowest alive
             id's copy ``(R,)``.
         converged: number of converged nodes ``(R,)``.
         committed: number of committed nodes ``(R,)``.
@@ -134,9 +134,10 @@ def simulate(
         x0_by_id: initial copy of each node (default ``problem.x_init`` for all).
         count_bytes: measure the JSON size of delivered messages.
         batch: evaluate all nodes' gradients in one vectorised call
-            (:meth:`~planner.objectives.Problem.local_costs_and_gradients`) between the two
-            phases of the step (:func:`~planner.dsspa.fuse`, :func:`~planner.dsspa.advance`)
-            instead of calling :func:`~planner.dsspa.step` per node. Same mathematics,
+            (:meth:`~planner.core.objectives.Problem.local_costs_and_gradients`) between the two
+            phases of the step (:func:`~planner.core.dsspa.fuse`,
+            :func:`~planner.core.dsspa.advance`)
+            instead of calling :func:`~planner.core.dsspa.step` per node. Same mathematics,
             rounding may differ in the last bits; default: on from 64 nodes.
     """
     if batch is None:
@@ -286,7 +287,8 @@ def make_config(
     patience: int | None = None,
     hold_rounds: int | None = None,
 ) -> dsspa.DsspaConfig:
-    """The shared :class:`~planner.dsspa.DsspaConfig` of a scenario (pure, same on every node)."""
+    """The shared :class:`~planner.core.dsspa.DsspaConfig` of a scenario (pure, same on every
+    node)."""
     spec = scenario.dsspa
     rounds = spec.max_rounds if max_rounds is None else max_rounds
     return dsspa.DsspaConfig(

@@ -10,9 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from planner import formation as fm
-from planner import gdop
-from planner.frames import enu_to_geodetic
+from planner.core import formation as fm
+from planner.core import gdop
+from planner.core.frames import enu_to_geodetic
 from planner.scenario import Scenario
 
 

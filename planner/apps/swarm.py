@@ -4,7 +4,7 @@
 process (MAVLink 2 over UDP on 127.0.0.1, ArduPilot and PX4 personas alternating by
 default) and a ``parallax node`` process (its own Zenoh peer session on 127.0.0.1; the
 first node is the others' seed, gossip completes the mesh). A ground-station observer
-(:mod:`planner.groundstation`) watches the status messages until every node has uploaded
+(:mod:`planner.runtime.groundstation`) watches the status messages until every node has uploaded
 and verified its mission, or failed, or the timeout passes. Then every process it started
 is stopped by its PID (SIGTERM, then SIGKILL after a grace period) and the nodes' stored
 plans are compared: the demo succeeds only if every node committed the same plan and every
@@ -28,9 +28,9 @@ from pathlib import Path
 from typing import Any
 
 from links.mesh.probe import free_loopback_port
+from planner.core.frames import enu_to_geodetic
 from planner.errors import PlannerError
-from planner.frames import enu_to_geodetic
-from planner.groundstation import Observer, observer_config
+from planner.runtime.groundstation import Observer, observer_config
 from planner.scenario import Scenario, load_scenario
 
 _LISTENING = re.compile(r"listening on (\S+) \(connect with (\S+)\)")

@@ -1,11 +1,11 @@
 """Planning objectives over the decision vector x = (ρ_0, φ_0, ρ_1, φ_1, …) and their gradients.
 
-The formation minimises F(x) = Σ_i f_i(x) over the box X (see :mod:`planner.formation`).
+The formation minimises F(x) = Σ_i f_i(x) over the box X (see :mod:`planner.core.formation`).
 Node i evaluates its local cost f_i with its *own* estimate T̂_i of the target position;
 the global cost is Σ_i f_i at the true target. Two accuracy terms are offered:
 
 ``paper`` (paper §4, eqs. 21–26): Σ over in-layer units (adjacent slots of a ring,
-:func:`planner.formation.unit_pairs`) of the unit GDOP
+:func:`planner.core.formation.unit_pairs`) of the unit GDOP
 
 - ``exact``:      U_ij = sqrt(σ_i² R_i² + σ_j² R_j²) / sin γ_ij
                   (R the slant ranges, γ_ij the apex angle at T: the unit's LOS separation)
@@ -13,7 +13,7 @@ the global cost is Σ_i f_i at the true target. Two accuracy terms are offered:
 
 Node i's share is half of each unit its slot belongs to:
 f_i = ½ Σ_{units u ∋ slot(i)} U_u(T̂_i), so Σ_i f_i = Σ_u U_u. Every ring at ρ_lo,q is the
-optimum (:func:`planner.formation.paper_optimum`); the rotations have no gradient.
+optimum (:func:`planner.core.formation.paper_optimum`); the rotations have no gradient.
 
 ``crlb``: the network GDOP G(x) = sqrt(trace(F⁻¹)) of the whole formation (MODEL §3). It
 does not separate by UAV, so each node carries f_i = G(x; T̂_i) / N (N the formation's
@@ -47,8 +47,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner import formation as fm
-from planner import gdop
+from planner.core import formation as fm
+from planner.core import gdop
 from planner.scenario import OBJECTIVES, PAPER_FORMS, Scenario, build_formation
 
 
@@ -65,7 +65,7 @@ class Problem:
         transit_weight: μ ≥ 0 of the transit term.
         current_by_id: current position (ENU m, ``(3,)``) of each UAV id.
         x_init: the common initial decision ``(2(Q+1),)`` (see module docstring).
-        owner_row: for each UAV id, its row in :func:`planner.formation.slot_positions`
+        owner_row: for each UAV id, its row in :func:`planner.core.formation.slot_positions`
             used by the local costs (the fixed slot ownership).
     """
 

@@ -18,7 +18,7 @@ rounds, the union of the round graphs restricted to the nodes alive at the end o
 block is strongly connected. :func:`check_joint_connectivity` verifies it over a horizon
 and raises :class:`~planner.errors.ScenarioError` naming the first bad block and the
 nodes that cannot be reached. It also checks what DSSPA's acknowledged push-sum needs on
-top (:mod:`planner.dsspa`): in every block the links that delivered in *both* directions
+top (:mod:`planner.core.dsspa`): in every block the links that delivered in *both* directions
 connect the survivors (a link that only ever works one way is never used for mass).
 """
 

@@ -19,7 +19,8 @@ Termination, checked after each iteration t with best cost b_t:
 - ``MAX_EVALUATIONS`` once ``max_evaluations`` cost evaluations are spent;
 - ``MAX_ITERATIONS`` after ``max_iterations`` iterations.
 
-The module also holds what the mayfly algorithm (:mod:`planner.mayfly`) shares with it:
+The module also holds what the mayfly algorithm (:mod:`planner.core.baselines.mayfly`)
+shares with it:
 the result type, the status codes, the box with periodic coordinates and the adapter
 that turns a planning problem into a box problem (:func:`problem_box`).
 """
@@ -52,7 +53,8 @@ MESSAGES = {
 
 @dataclass(frozen=True)
 class SwarmResult:
-    """Result of a population method (:func:`minimize_pso`, :func:`planner.mayfly.minimize_mayfly`).
+    """Result of a population method (:func:`minimize_pso`,
+    :func:`planner.core.baselines.mayfly.minimize_mayfly`).
 
     Attributes:
         x: best point found ``(d,)``.

@@ -7,7 +7,7 @@ Life of a node (``parallax node``; see ``docs/node.md``):
    simulation, take the position from the scenario);
 3. join the mission's Zenoh mesh as a peer (multicast scouting off, explicit endpoints)
    and wait, with a timeout, for the other members;
-4. run DSSPA rounds with :func:`planner.dsspa.step` — the same pure step that
+4. run DSSPA rounds with :func:`planner.core.dsspa.step` — the same pure step that
    ``parallax plan`` runs in-process — publishing its message, gathering its
    neighbours' messages of the round within a round timeout, tolerating missing, late,
    duplicated and malformed ones (counted);
@@ -46,11 +46,12 @@ import numpy as np
 
 from links.mesh.bus import Bus, MeshConfig
 from links.mesh.errors import MeshError
-from planner import dsspa, graphs, planfile
+from planner.core import dsspa, graphs
+from planner.core.objectives import Problem, build_problem
 from planner.errors import PlannerError, ScenarioError
-from planner.objectives import Problem, build_problem
+from planner.plan import planfile
+from planner.runtime.simulate import make_config
 from planner.scenario import Scenario, without_uavs
-from planner.simulate import make_config
 
 log = logging.getLogger("parallax.node")
 
@@ -388,7 +389,7 @@ class Node:
         timeout = self.options.join_timeout_s
         position = await asyncio.to_thread(self.vehicle.position, timeout)
         home = await asyncio.to_thread(self.vehicle.home, timeout)
-        from planner.frames import geodetic_to_enu
+        from planner.core.frames import geodetic_to_enu
 
         enu = geodetic_to_enu(
             position.lat_deg, position.lon_deg, position.alt_amsl_m, self.scenario.origin
@@ -708,7 +709,7 @@ class Node:
             return
         self.status.phase = "uploading"
         from links.mavlink.link import upload_and_verify
-        from planner.mission import build_mission, parse_plan
+        from planner.plan.mission import build_mission, parse_plan
 
         uav = parse_plan(doc).uav(self.me)
         position = await asyncio.to_thread(self.vehicle.position, self.options.join_timeout_s)

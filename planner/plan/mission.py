@@ -38,8 +38,8 @@ from pymavlink import mavutil
 
 from links.mavlink.items import MissionItem, canonical_frame, deg_to_e7
 from links.mavlink.link import GlobalPosition, HomePosition, valid_position
+from planner.core.frames import GeodeticOrigin
 from planner.errors import PlannerError, ScenarioError
-from planner.frames import GeodeticOrigin
 
 _M = mavutil.mavlink
 

@@ -11,7 +11,7 @@ Protocol (runs inside every DSSPA round, carried by the ``best`` field of each m
    node has converged itself (or, if it has not, after 3·``hold`` rounds). With
    ``hold = 2·D·h`` (D the diameter of the communication graph, h the number of rounds
    within which every link delivers at least once: 1 without loss, else the window W;
-   :func:`planner.graphs.commit_hold`) every proposal reaches every node within D·h
+   :func:`planner.core.graphs.commit_hold`) every proposal reaches every node within D·h
    rounds, and no node proposes once a proposal has reached it, so every competing
    proposal exists within D·h rounds of the first and has reached everyone D·h rounds
    later: all nodes commit the same one, at most D·h + 3·hold rounds after the first
@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner import formation as fm
+from planner.core import formation as fm
 
 RHO_QUANTUM_M = 1e-6
 """Radius quantum of a committed plan (1 µm)."""

@@ -68,8 +68,8 @@ from typing import Any
 
 import numpy as np
 
-from planner import agreement as ag
-from planner.objectives import Problem
+from planner.core import agreement as ag
+from planner.core.objectives import Problem
 
 _TWO_PI = 2.0 * math.pi
 
@@ -247,7 +247,7 @@ class NodeState:
         last_step, disagreement: the convergence measures of the last round.
         stable: consecutive rounds with both under the tolerance.
         converged: ``stable ≥ patience`` was reached (sticky).
-        agreement: the agreement state (:mod:`planner.agreement`).
+        agreement: the agreement state (:mod:`planner.core.agreement`).
     """
 
     id: int

@@ -25,7 +25,7 @@ Defaults follow the authors' reference code (g = 0.8, a1 = 1, a2 = a3 = 1.5, β 
 dance = 5, fl = 1, dance_damp = 0.8, fl_damp = 0.99, v_max = 0.1 span). The distances
 r in the attraction terms are measured in box-normalised coordinates ((x − lower) / span),
 so that β = 2 keeps its meaning whatever the units. Termination follows
-:mod:`planner.pso`.
+:mod:`planner.core.baselines.pso`.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from planner.pso import Box, SwarmResult, _Budget, _initial, _Stopper, problem_box
+from planner.core.baselines.pso import Box, SwarmResult, _Budget, _initial, _Stopper, problem_box
 
 
 def minimize_mayfly(

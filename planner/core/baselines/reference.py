@@ -23,7 +23,7 @@ Method:
    local solution is polished once more from its own end point.
 
 The problem object needs ``formation``, ``transit_weight``, ``global_cost(x)``,
-``global_gradient(x)`` and ``gdop_m(x)`` (see :mod:`planner.objectives`).
+``global_gradient(x)`` and ``gdop_m(x)`` (see :mod:`planner.core.objectives`).
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ import numpy as np
 from scipy.optimize import minimize, minimize_scalar
 from scipy.stats import qmc
 
-from planner.formation import wrap_angle
+from planner.core.formation import wrap_angle
 
 # status codes of ReferenceResult
 SUCCESS = 0
@@ -183,7 +183,7 @@ def solve_reference(
     """Centralised global minimum of ``problem.global_cost`` over X (see the module doc).
 
     Args:
-        problem: a :class:`planner.objectives.Problem` (or anything with the same methods).
+        problem: a :class:`planner.core.objectives.Problem` (or anything with the same methods).
         seed: seed of the Sobol scrambling (results are reproducible for a given seed).
         starts: number of quasi-random starts in addition to the grid and corner starts.
         x0: extra starting decision vector(s) ``(2(Q+1),)``.

@@ -4,11 +4,13 @@ For each experiment (``paper-exp{1,2,3}`` scenarios) and each bearing error
 σ ∈ {0.01, 0.02, 0.05} rad, and for both objectives (``paper``, the sum of unit GDOPs the
 paper optimises, and ``crlb``, the network GDOP), this module runs
 
-- DSSPA in process (:func:`planner.simulate.run_scenario`), once with per-round traces for
+- DSSPA in process (:func:`planner.runtime.simulate.run_scenario`), once with per-round traces for
   the figures and once without them for the wall time;
-- PSO (:mod:`planner.pso`) and the mayfly algorithm (:mod:`planner.mayfly`) on the global
+- PSO (:mod:`planner.core.baselines.pso`) and the mayfly algorithm
+  (:mod:`planner.core.baselines.mayfly`) on the global
   cost over the same constraint set;
-- the centralised reference (:mod:`planner.reference`) and, for comparison, the paper's
+- the centralised reference (:mod:`planner.core.baselines.reference`) and, for comparison,
+  the paper's
   formation (the closed-form ``paper`` optimum, every ring at ρ_lo);
 
 then draws figures in the manner of the paper's Figs. 9–17 and writes a markdown report.
@@ -29,18 +31,18 @@ from pathlib import Path
 
 import numpy as np
 
-from planner import formation as fm
-from planner.mayfly import solve_mayfly
-from planner.objectives import Problem, build_problem
-from planner.pso import SwarmResult, solve_pso
-from planner.reference import solve_reference
+from planner.core import formation as fm
+from planner.core.baselines.mayfly import solve_mayfly
+from planner.core.baselines.pso import SwarmResult, solve_pso
+from planner.core.baselines.reference import solve_reference
+from planner.core.objectives import Problem, build_problem
+from planner.runtime.simulate import Traces, run_scenario
 from planner.scenario import Scenario, load_scenario
-from planner.simulate import Traces, run_scenario
 
 SIGMAS = (0.01, 0.02, 0.05)
 OBJECTIVES = ("paper", "crlb")
 EXPERIMENTS = {1: "paper-exp1", 2: "paper-exp2", 3: "paper-exp3"}
-DEFAULT_SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"
+DEFAULT_SCENARIOS = Path(__file__).resolve().parents[2] / "sitl_configs" / "scenarios"
 ACCURACY = {"paper": 1e-6, "crlb": 1e-3}
 """Relative accuracy (to the reference cost) at which methods are compared, per objective.
 

@@ -20,12 +20,12 @@ from typing import Any
 from links.mavlink.autopilots import Autopilot
 from links.mavlink.link import GlobalPosition, HomePosition
 from links.mesh.errors import MeshError
-from planner import plots
+from planner.apps import plots
+from planner.core.frames import enu_to_geodetic
 from planner.errors import PlannerError
-from planner.frames import enu_to_geodetic
-from planner.groundstation import Observer, observer_config
-from planner.mission import build_mission, parse_plan
-from planner.qgc import write_plan
+from planner.plan.mission import build_mission, parse_plan
+from planner.plan.qgc import write_plan
+from planner.runtime.groundstation import Observer, observer_config
 from planner.scenario import Scenario
 
 

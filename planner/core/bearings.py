@@ -1,11 +1,11 @@
 """Bearing measurements and triangulation.
 
 A sensor at S measures the azimuth φ and elevation θ of the target T about the layer
-basis (see :mod:`planner.frames`). Two lines of sight intersect at the midpoint of their
+basis (see :mod:`planner.core.frames`). Two lines of sight intersect at the midpoint of their
 common perpendicular; N lines are combined by weighted least squares followed by a few
 Gauss–Newton steps on the measurements (maximum likelihood under Gaussian errors).
 
-Error models (the same names as :mod:`planner.gdop`):
+Error models (the same names as :mod:`planner.core.gdop`):
 
 - ``isotropic``: the measured unit direction deviates from the true one by an angle of
   standard deviation σ in each direction normal to it;
@@ -172,7 +172,7 @@ def _angles(dirs: np.ndarray, basis: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 
 def _azel_jacobian(d: np.ndarray, basis: np.ndarray) -> np.ndarray:
-    """Rows ∂φ_i/∂p then ∂θ_i/∂p (``(2N, 3)``) for d_i = p − S_i (see :mod:`planner.gdop`)."""
+    """Rows ∂φ_i/∂p then ∂θ_i/∂p (``(2N, 3)``) for d_i = p − S_i (see :mod:`planner.core.gdop`)."""
     n = basis[:, 2]
     along = d @ n
     horiz = d - along[:, None] * n
