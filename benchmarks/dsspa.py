@@ -48,10 +48,11 @@ from pathlib import Path
 
 import numpy as np
 
+from planner import assemble
+from planner.assemble import build_problem
 from planner.core.baselines.mayfly import solve_mayfly
 from planner.core.baselines.pso import solve_pso
 from planner.core.baselines.reference import solve_reference
-from planner.core.objectives import build_problem
 from planner.runtime.simulate import run_scenario
 from planner.scenario import Scenario, load_scenario, parse_scenario
 
@@ -183,12 +184,12 @@ def bench_convergence(
 
 def outgoing_bytes(n: int, objective: str) -> tuple[float, int]:
     """Mean and max JSON size of one round's outgoing messages after a few rounds."""
-    from planner.core import dsspa, graphs
-    from planner.runtime.simulate import make_config
+    from planner.assemble import make_config
+    from planner.core import dsspa
 
     sc = scenario_for(n)
     problem = build_problem(sc, objective=objective)
-    schedule = graphs.build_schedule(sc)
+    schedule = assemble.build_schedule(sc)
     config = make_config(sc, problem, schedule)
     states = {i: dsspa.init_state(problem, i) for i in schedule.nodes}
     outbox: dict[int, dsspa.Message] = {}

@@ -12,7 +12,7 @@ the inbox. Prints one line per K::
                                                        # then lock-step rounds for K = 6, 19
     python benchmarks/mesh_latency.py --peers 4 --rate 0 --duration 2 --lockstep
 
-The lock-step part starts K ``links.mesh.probe`` peers that publish a state, wait until
+The lock-step part starts K ``tests/meshprobe.py`` peers that publish a state, wait until
 they hold every other node's state of that round, and go on: a round's time there is
 what the transport costs DSSPA, before any numerics.
 """
@@ -25,6 +25,10 @@ import statistics
 import subprocess
 import sys
 import time
+from pathlib import Path
+
+# the mesh probe lives beside the tests (it is not shipped)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 KEY = bytes.fromhex("00112233445566778899aabbccddeeff")
 
@@ -85,7 +89,7 @@ def pct(sorted_values: list[float], q: float) -> float:
 
 
 def run(peers: int, rate: float, duration: float, dim: int) -> dict[str, float]:
-    from links.mesh.probe import free_loopback_port
+    from links.ports import free_loopback_port
 
     port = free_loopback_port()
     procs = []
@@ -127,8 +131,10 @@ def run(peers: int, rate: float, duration: float, dim: int) -> dict[str, float]:
 
 
 def lockstep(peers: int, rounds: int, dim: int) -> dict[str, float]:
-    """K probe processes (``links.mesh.probe``) run lock-step rounds, signed."""
-    from links.mesh.probe import ProbeProcess, free_loopback_port
+    """K probe processes (``tests/meshprobe.py``) run lock-step rounds, signed."""
+    from meshprobe import ProbeProcess
+
+    from links.ports import free_loopback_port
 
     port = free_loopback_port()
     members = ",".join(str(i) for i in range(1, peers + 1))

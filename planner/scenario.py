@@ -8,21 +8,17 @@ unknown keys are errors. The format is documented in ``docs/scenarios.md``.
 
 from __future__ import annotations
 
-import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
+from planner.config.reader import Table, convert, parse_toml, read_text, type_name
 from planner.core import formation as fm
 from planner.core.frames import GeodeticOrigin, axis_vector, geodetic_to_enu, layer_basis
+from planner.core.gdop import ERROR_MODELS
+from planner.core.objectives import OBJECTIVES, PAPER_FORMS
 from planner.errors import GeometryError, ScenarioError
-
-ERROR_MODELS = ("isotropic", "azel")
-OBJECTIVES = ("paper", "crlb")
-PAPER_FORMS = ("exact", "simplified")
 
 
 @dataclass(frozen=True)
@@ -122,129 +118,18 @@ class Scenario:
         return {u.id: u.sigma_rad for u in self.uavs}
 
 
-# --- strict table reader -----------------------------------------------------------------
-
-
-class _Table:
-    """Reads one TOML table, remembering which keys were consumed."""
-
-    def __init__(self, data: Any, path: str) -> None:
-        if not isinstance(data, dict):
-            raise ScenarioError(path, f"must be a table, got {_type_name(data)}")
-        self.data = data
-        self.path = path
-        self.used: set[str] = set()
-
-    def sub(self, key: str) -> str:
-        return f"{self.path}.{key}" if self.path else key
-
-    def has(self, key: str) -> bool:
-        return key in self.data
-
-    def get(self, key: str, kind: str, default: Any = ..., **kw: Any) -> Any:
-        self.used.add(key)
-        if key not in self.data:
-            if default is ...:
-                raise ScenarioError(self.sub(key), "is required but missing")
-            return default
-        return _convert(self.data[key], kind, self.sub(key), **kw)
-
-    def table(self, key: str, required: bool = True) -> _Table | None:
-        self.used.add(key)
-        if key not in self.data:
-            if required:
-                raise ScenarioError(self.sub(key), "is required but missing")
-            return None
-        return _Table(self.data[key], self.sub(key))
-
-    def tables(self, key: str, required: bool = True) -> list[_Table]:
-        self.used.add(key)
-        if key not in self.data:
-            if required:
-                raise ScenarioError(self.sub(key), "is required but missing")
-            return []
-        items = self.data[key]
-        if not isinstance(items, list):
-            raise ScenarioError(
-                self.sub(key), f"must be an array of tables, got {_type_name(items)}"
-            )
-        return [_Table(item, f"{self.sub(key)}[{i}]") for i, item in enumerate(items)]
-
-    def done(self) -> None:
-        unknown = sorted(set(self.data) - self.used)
-        if unknown:
-            raise ScenarioError(self.sub(unknown[0]), "unknown key")
-
-
-def _type_name(v: Any) -> str:
-    return {
-        bool: "boolean",
-        int: "integer",
-        float: "float",
-        str: "string",
-        list: "array",
-        dict: "table",
-    }.get(type(v), type(v).__name__)
-
-
-def _convert(v: Any, kind: str, path: str, **kw: Any) -> Any:
-    if kind == "float":
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            raise ScenarioError(path, f"must be a number, got {_type_name(v)}")
-        f = float(v)
-        if not math.isfinite(f):
-            raise ScenarioError(path, f"must be a finite number, got {v}")
-        if kw.get("positive") and f <= 0.0:
-            raise ScenarioError(path, f"must be > 0, got {f}")
-        if kw.get("nonneg") and f < 0.0:
-            raise ScenarioError(path, f"must be ≥ 0, got {f}")
-        if "max" in kw and f > kw["max"]:
-            raise ScenarioError(path, f"must be ≤ {kw['max']}, got {f}")
-        return f
-    if kind == "int":
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise ScenarioError(path, f"must be an integer, got {_type_name(v)}")
-        if "min" in kw and v < kw["min"]:
-            raise ScenarioError(path, f"must be ≥ {kw['min']}, got {v}")
-        return v
-    if kind == "str":
-        if not isinstance(v, str):
-            raise ScenarioError(path, f"must be a string, got {_type_name(v)}")
-        choices = kw.get("choices")
-        if choices and v not in choices:
-            raise ScenarioError(path, f"must be one of {', '.join(choices)}, got {v!r}")
-        return v
-    if kind == "vec3":
-        if not isinstance(v, list) or len(v) != 3:
-            raise ScenarioError(path, "must be an array of 3 numbers")
-        return np.array([_convert(e, "float", f"{path}[{i}]") for i, e in enumerate(v)])
-    if kind == "ints":
-        if not isinstance(v, list):
-            raise ScenarioError(path, f"must be an array of integers, got {_type_name(v)}")
-        return tuple(_convert(e, "int", f"{path}[{i}]") for i, e in enumerate(v))
-    raise AssertionError(kind)
-
-
 # --- parsing ----------------------------------------------------------------------------------
 
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ScenarioError(str(p), f"cannot read scenario file: {exc.strerror}") from None
-    return parse_scenario(text, name=p.stem)
+    return parse_scenario(read_text(p, "scenario file"), name=p.stem)
 
 
 def parse_scenario(text: str, name: str = "scenario") -> Scenario:
     """Validate a scenario given as TOML text."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError("<file>", f"not valid TOML: {exc}") from None
-    root = _Table(data, "")
+    root = Table(parse_toml(text, "<file>"), "")
 
     mission = root.table("mission")
     assert mission is not None
@@ -274,11 +159,11 @@ def parse_scenario(text: str, name: str = "scenario") -> Scenario:
     axis_raw = form.data.get("layer_axis", "up")
     form.used.add("layer_axis")
     if isinstance(axis_raw, str):
-        layer_axis: str | tuple[float, float, float] = _convert(
+        layer_axis: str | tuple[float, float, float] = convert(
             axis_raw, "str", form.sub("layer_axis"), choices=("up", "east", "north")
         )
     else:
-        vec = _convert(axis_raw, "vec3", form.sub("layer_axis"))
+        vec = convert(axis_raw, "vec3", form.sub("layer_axis"))
         if np.linalg.norm(vec) < 1e-9:
             raise ScenarioError(form.sub("layer_axis"), "must not be the zero vector")
         layer_axis = (float(vec[0]), float(vec[1]), float(vec[2]))
@@ -400,7 +285,7 @@ def parse_scenario(text: str, name: str = "scenario") -> Scenario:
     return scenario
 
 
-def _position(t: _Table, origin: GeodeticOrigin) -> np.ndarray:
+def _position(t: Table, origin: GeodeticOrigin) -> np.ndarray:
     geo = [k for k in ("lat_deg", "lon_deg", "alt_m") if t.has(k)]
     if t.has("enu_m") and geo:
         raise ScenarioError(t.path, "give either enu_m or lat_deg/lon_deg/alt_m, not both")
@@ -414,7 +299,7 @@ def _position(t: _Table, origin: GeodeticOrigin) -> np.ndarray:
     return geodetic_to_enu(lat, lon, alt, origin)
 
 
-def _objective(t: _Table | None) -> ObjectiveSpec:
+def _objective(t: Table | None) -> ObjectiveSpec:
     if t is None:
         return ObjectiveSpec()
     spec = ObjectiveSpec(
@@ -426,7 +311,7 @@ def _objective(t: _Table | None) -> ObjectiveSpec:
     return spec
 
 
-def _dsspa(t: _Table | None) -> DsspaSpec:
+def _dsspa(t: Table | None) -> DsspaSpec:
     if t is None:
         return DsspaSpec()
     spec = DsspaSpec(
@@ -442,7 +327,7 @@ def _dsspa(t: _Table | None) -> DsspaSpec:
     return spec
 
 
-def _comm(t: _Table | None, ids: set[int]) -> CommSpec | None:
+def _comm(t: Table | None, ids: set[int]) -> CommSpec | None:
     if t is None:
         return None
     raw_edges = t.data.get("edges")
@@ -451,7 +336,7 @@ def _comm(t: _Table | None, ids: set[int]) -> CommSpec | None:
         raise ScenarioError(t.sub("edges"), "must be a non-empty array of [a, b] UAV id pairs")
     edges: list[tuple[int, int]] = []
     for k, e in enumerate(raw_edges):
-        pair = _convert(e, "ints", f"{t.sub('edges')}[{k}]")
+        pair = convert(e, "ints", f"{t.sub('edges')}[{k}]")
         if len(pair) != 2 or pair[0] == pair[1]:
             raise ScenarioError(f"{t.sub('edges')}[{k}]", "must be two different UAV ids")
         for uid in pair:
@@ -471,7 +356,7 @@ def _comm(t: _Table | None, ids: set[int]) -> CommSpec | None:
         ot.used.add("directed")
         if not isinstance(directed, bool):
             raise ScenarioError(
-                ot.sub("directed"), f"must be a boolean, got {_type_name(directed)}"
+                ot.sub("directed"), f"must be a boolean, got {type_name(directed)}"
             )
         ot.done()
         outages.append(Outage((link[0], link[1]), a, b, directed))
@@ -493,13 +378,13 @@ def _comm(t: _Table | None, ids: set[int]) -> CommSpec | None:
     return spec
 
 
-# --- from scenario to formation -------------------------------------------------------------
+# --- the scenario's geometry ----------------------------------------------------------------
 
 
 def build_formation(scenario: Scenario) -> fm.Formation:
-    """Assign UAVs to layers (exact minimum climb) and compute each layer's radius bounds."""
-    basis = scenario.basis
-    offsets = np.array([layer.offset_m for layer in scenario.layers])
+    """The scenario's layered formation (:func:`planner.core.formation.build_formation`):
+    UAVs assigned to layers by exact minimum climb, each layer's radius bounds; errors
+    name the scenario's fields."""
     fixed: dict[int, int] = {}
     for row, u in enumerate(scenario.uavs):
         if u.layer is not None:
@@ -507,92 +392,23 @@ def build_formation(scenario: Scenario) -> fm.Formation:
         for q, layer in enumerate(scenario.layers):
             if layer.uav_ids and u.id in layer.uav_ids:
                 fixed[row] = q
-    positions = np.array([u.initial_enu_m for u in scenario.uavs])
     try:
-        assignment = fm.assign_layers(
-            positions,
+        return fm.build_formation(
             scenario.target_enu_m,
-            basis,
-            offsets,
-            [layer.count for layer in scenario.layers],
+            scenario.basis,
+            scenario.baseline_m,
+            [fm.LayerPlan(lay.offset_m, lay.count, lay.uav_ids) for lay in scenario.layers],
+            scenario.uav_ids,
+            np.array([u.initial_enu_m for u in scenario.uavs]),
             fixed,
+            standoff_m=scenario.standoff_m,
+            rho_hi_m=scenario.rho_hi_m,
         )
+    except fm.RingTooSmallError as exc:
+        raise ScenarioError(
+            f"formation.layers[{exc.layer}]",
+            f"cannot hold its {exc.size} UAVs: the ring needs ρ ≥ {exc.rho_lo_m:.2f} m but "
+            f"formation.rho_hi_m is {exc.rho_hi_m} m",
+        ) from None
     except GeometryError as exc:
         raise ScenarioError("formation.layers", str(exc)) from None
-    layers = []
-    for q, spec in enumerate(scenario.layers):
-        ids = tuple(u.id for row, u in enumerate(scenario.uavs) if assignment[row] == q)
-        if spec.uav_ids:
-            ids = tuple(spec.uav_ids)
-        rho_lo = max(
-            fm.nonoverlap_bound(len(ids), scenario.baseline_m),
-            fm.standoff_bound(spec.offset_m, scenario.standoff_m),
-        )
-        if rho_lo > scenario.rho_hi_m:
-            raise ScenarioError(
-                f"formation.layers[{q}]",
-                f"cannot hold its {len(ids)} UAVs: the ring needs ρ ≥ {rho_lo:.2f} m but "
-                f"formation.rho_hi_m is {scenario.rho_hi_m} m",
-            )
-        layers.append(fm.Layer(q, spec.offset_m, ids, rho_lo, scenario.rho_hi_m))
-    return fm.Formation(scenario.target_enu_m, basis, scenario.baseline_m, tuple(layers))
-
-
-# --- re-planning without lost members ---------------------------------------------------------
-
-
-def without_uavs(scenario: Scenario, lost: set[int] | frozenset[int]) -> Scenario:
-    """The scenario of the formation that remains when the UAVs in ``lost`` are gone.
-
-    Each lost UAV leaves its layer (a layer left empty is dropped), the communication graph
-    keeps the links among the survivors and, if that splits it, joins consecutive pieces
-    by the link between their smallest ids, so that the survivors can still agree.
-    Deterministic: every survivor computes the same scenario.
-    """
-    lost = frozenset(lost) & frozenset(scenario.uav_ids)
-    if not lost:
-        return scenario
-    formation = build_formation(scenario)
-    layers: list[LayerSpec] = []
-    for spec, layer in zip(scenario.layers, formation.layers, strict=True):
-        ids = tuple(i for i in layer.uav_ids if i not in lost)
-        if ids:
-            layers.append(LayerSpec(spec.offset_m, len(ids), ids))
-    survivors = tuple(u for u in scenario.uavs if u.id not in lost)
-    layer_of = {i: q for q, spec in enumerate(layers) for i in spec.uav_ids or ()}
-    uavs = tuple(
-        UavSpec(u.id, u.initial_enu_m, u.sigma_rad, layer_of[u.id], u.vehicle) for u in survivors
-    )
-    comm = scenario.comm
-    if comm is not None:
-        alive = sorted(u.id for u in survivors)
-        edges = {e for e in comm.edges if e[0] not in lost and e[1] not in lost}
-        edges |= _reconnect(alive, edges)
-        comm = CommSpec(
-            edges=tuple(sorted(edges)),
-            drop_probability=comm.drop_probability,
-            outages=tuple(o for o in comm.outages if not set(o.link) & lost),
-            failures=tuple(f for f in comm.failures if f.uav not in lost),
-            window=comm.window,
-        )
-    remaining = Scenario(
-        **{**scenario.__dict__, "layers": tuple(layers), "uavs": uavs, "comm": comm}
-    )
-    build_formation(remaining)
-    return remaining
-
-
-def _reconnect(nodes: list[int], edges: set[tuple[int, int]]) -> set[tuple[int, int]]:
-    """Edges joining the connected pieces of (nodes, edges), smallest ids first."""
-    parent = {i: i for i in nodes}
-
-    def find(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    for a, b in edges:
-        parent[find(a)] = find(b)
-    pieces = sorted({min(j for j in nodes if find(j) == find(i)) for i in nodes})
-    return {(pieces[k], pieces[k + 1]) for k in range(len(pieces) - 1)}

@@ -9,8 +9,8 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-from links.mesh.probe import free_loopback_port
 from links.mesh.zenoh_bus import ZenohBus, zenoh_config
+from links.ports import free_loopback_port
 from planner.apps.swarm import ChildProcess
 from planner.runtime.groundstation import Observer, observer_config
 from planner.scenario import Scenario, load_scenario

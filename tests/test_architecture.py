@@ -1,4 +1,14 @@
-"""The import graph keeps the architecture: a pure core; links never imports planner."""
+"""The import graph keeps the architecture that the folders show.
+
+- ``planner/core`` (every file in it, found by walking the folder, so a file moved in or
+  out is seen) imports only numpy, scipy, pymap3d, the standard library's pure modules,
+  other core modules and ``planner.errors``: no I/O, clocks, sockets, threads or
+  logging set-up.
+- ``planner/config`` and ``planner/scenario.py`` read and validate; they never import the
+  runtimes, the applications or the transports.
+- ``links`` never imports ``planner``.
+- ``planner/commands`` are front ends: nothing else in the project imports them.
+"""
 
 import ast
 from pathlib import Path
@@ -6,22 +16,10 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+PLANNER = ROOT / "planner"
+CORE = PLANNER / "core"
 
-# The numeric core: no I/O, clocks, sockets, threads or logging set-up.
-CORE = [
-    "frames",
-    "bearings",
-    "gdop",
-    "formation",
-    "objectives",
-    "dsspa",
-    "graphs",
-    "agreement",
-    "reference",
-    "pso",
-    "mayfly",
-]
-ALLOWED_TOP = {
+CORE_ALLOWED_TOP = {
     "__future__",
     "numpy",
     "scipy",
@@ -43,53 +41,86 @@ ALLOWED_TOP = {
     "numbers",
     "types",
     "warnings",
-    "planner",
-    "links",
 }
-ALLOWED_LINKS = {"links.mesh.linkmodel"}  # a pure function the simulation shares with the mesh
+CORE_FORBIDDEN_CALLS = ("open(", "print(", "time.", "random.seed", "np.random.seed", "logging.")
 
 
 def _imports(path: Path) -> set[str]:
+    """Every module a file imports, wherever in the file (lazy imports count too)."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
     names: set[str] = set()
+    package = ".".join(path.relative_to(ROOT).with_suffix("").parts[:-1])
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             names.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            if node.module in ("planner", "links"):  # from planner import gdop
-                names.update(f"{node.module}.{alias.name}" for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            module = node.module or ""
+            if node.level:
+                parts = package.split(".")
+                base = ".".join(parts[: len(parts) - node.level + 1])
+                module = f"{base}.{module}" if module else base
+            if module.split(".")[0] in ("planner", "links"):
+                # ``from planner.core import gdop`` imports planner.core.gdop
+                names.update(f"{module}.{alias.name}" for alias in node.names)
+                names.add(module)
             else:
-                names.add(node.module)
+                names.add(module)
     return names
 
 
-def _existing_core() -> list[Path]:
-    found = {p.stem: p for p in (ROOT / "planner" / "core").rglob("*.py")}
-    return [found[m] for m in CORE if m in found]
+def _project_modules(names: set[str]) -> set[str]:
+    return {n for n in names if n.split(".")[0] in ("planner", "links")}
 
 
-def test_core_modules_exist():
-    assert {"frames", "bearings", "gdop", "formation"} <= {p.stem for p in _existing_core()}
+def _is_module(name: str) -> bool:
+    rel = Path(*name.split("."))
+    return (ROOT / rel.with_suffix(".py")).exists() or (ROOT / rel / "__init__.py").exists()
 
 
-@pytest.mark.parametrize("path", _existing_core(), ids=lambda p: p.stem)
+def _core_files() -> list[Path]:
+    return sorted(CORE.rglob("*.py"))
+
+
+def test_core_holds_the_numerics():
+    stems = {p.stem for p in _core_files()}
+    expected = {"frames", "bearings", "gdop", "formation", "objectives", "dsspa", "agreement"}
+    assert expected <= stems, sorted(expected - stems)
+
+
+@pytest.mark.parametrize("path", _core_files(), ids=lambda p: str(p.relative_to(CORE)))
 def test_core_is_pure(path):
     for name in _imports(path):
         top = name.split(".")[0]
-        assert top in ALLOWED_TOP, f"{path.name} imports {name}"
-        if top == "planner":
-            # planner.scenario holds the validated, frozen configuration (parsing is pure)
-            allowed = name.split(".")[-1] in CORE or name in (
-                "planner.errors",
-                "planner.scenario",
-                "planner.core",
-            )
-            assert allowed, f"{path.name}: {name}"
-        if top == "links":
-            assert name in ALLOWED_LINKS, f"{path.name} imports {name}"
+        if top in ("planner", "links"):
+            if not _is_module(name):
+                continue  # ``from planner.core.x import Name``: Name is no module
+            inside = name == "planner.core" or name.startswith("planner.core.")
+            assert inside or name == "planner.errors", f"{path.name} imports {name}"
+        else:
+            assert top in CORE_ALLOWED_TOP, f"{path.name} imports {name}"
     source = path.read_text(encoding="utf-8")
-    for call in ("open(", "print(", "time.", "random.seed", "np.random.seed"):
+    for call in CORE_FORBIDDEN_CALLS:
         assert call not in source, f"{path.name} uses {call}"
+
+
+def _files(*places: str) -> list[Path]:
+    out: list[Path] = []
+    for place in places:
+        p = PLANNER / place
+        out.extend(sorted(p.rglob("*.py")) if p.is_dir() else [p])
+    return out
+
+
+@pytest.mark.parametrize(
+    "path", _files("config", "scenario.py"), ids=lambda p: str(p.relative_to(PLANNER))
+)
+def test_configuration_imports_no_runtime(path):
+    for name in _project_modules(_imports(path)):
+        if not _is_module(name):
+            continue
+        ok = name.startswith(("planner.core", "planner.config", "planner.errors"))
+        ok = ok or name in ("planner", "planner.scenario")
+        assert ok, f"{path.relative_to(PLANNER)} imports {name}"
 
 
 def test_links_never_imports_planner():
@@ -97,5 +128,16 @@ def test_links_never_imports_planner():
     for path in (ROOT / "links").rglob("*.py"):
         for name in _imports(path):
             if name == "planner" or name.startswith("planner."):
+                offenders.append(f"{path.relative_to(ROOT)}: {name}")
+    assert not offenders
+
+
+def test_commands_are_front_ends_only():
+    offenders = []
+    for path in PLANNER.rglob("*.py"):
+        if path.is_relative_to(PLANNER / "commands") or path.name == "cli.py":
+            continue
+        for name in _imports(path):
+            if name.startswith("planner.commands"):
                 offenders.append(f"{path.relative_to(ROOT)}: {name}")
     assert not offenders

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from planner.assemble import build_problem
 from planner.core import formation as fm
 from planner.core.baselines.mayfly import minimize_mayfly, solve_mayfly
 from planner.core.baselines.pso import (
@@ -20,7 +21,6 @@ from planner.core.baselines.pso import (
     solve_pso,
 )
 from planner.core.baselines.reference import solve_reference
-from planner.core.objectives import build_problem
 from planner.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"

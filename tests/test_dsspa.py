@@ -10,9 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from planner import assemble
+from planner.assemble import build_problem
 from planner.core import agreement as ag
-from planner.core import dsspa, graphs
-from planner.core.objectives import build_problem
+from planner.core import dsspa
 from planner.runtime import simulate as sm
 from planner.scenario import Outage, load_scenario
 
@@ -41,7 +42,7 @@ def _quadratic_consensus(scenario, rounds, naive=False):
     for contrast.
     """
     problem = build_problem(scenario)
-    schedule = graphs.build_schedule(scenario)
+    schedule = assemble.build_schedule(scenario)
     ids = schedule.nodes
     rng = np.random.default_rng(3)
     x0 = problem.x_init
@@ -102,7 +103,7 @@ def test_mass_is_conserved_without_loss():
     """Σ z / Σ y over nodes and in-flight shares stays the mean of the initial copies."""
     scenario = _exp1_with(RING, (), p=0.0)
     problem = build_problem(scenario)
-    schedule = graphs.build_schedule(scenario)
+    schedule = assemble.build_schedule(scenario)
     ids = schedule.nodes
     rng = np.random.default_rng(1)
     x0 = {
@@ -129,7 +130,7 @@ def test_rotations_fuse_on_the_circle():
     """Copies just either side of ±π agree near π, not near 0."""
     scenario = _exp1_with(RING, (), p=0.0)
     problem = build_problem(scenario)
-    schedule = graphs.build_schedule(scenario)
+    schedule = assemble.build_schedule(scenario)
     rho = problem.x_init[0]
     x0 = {i: np.array([rho, math.pi - 0.01 if i % 2 else -math.pi + 0.01]) for i in schedule.nodes}
     config = dsspa.DsspaConfig(precond=(1.0, 1.0), hold_rounds=10**9)
@@ -168,8 +169,8 @@ def test_target_estimate_is_seeded_by_seed_node_and_round():
 def test_running_average_follows_the_paper_weights():
     scenario = load_scenario(SCENARIOS / "paper-exp1.toml")
     problem = build_problem(scenario, objective="crlb")
-    schedule = graphs.build_schedule(scenario)
-    cfg = sm.make_config(scenario, problem, schedule)
+    schedule = assemble.build_schedule(scenario)
+    cfg = assemble.make_config(scenario, problem, schedule)
     states = {i: dsspa.init_state(problem, i) for i in schedule.nodes}
     outbox: dict[int, dsspa.Message] = {}
     history = []
@@ -223,9 +224,9 @@ def test_json_round_trip_reproduces_the_in_process_run_bit_for_bit(noise_m):
     nothing: same iterates bit for bit, and the same committed plan."""
     scenario = load_scenario(SCENARIOS / "paper-exp2.toml")
     problem = build_problem(scenario, objective="crlb")
-    schedule = graphs.build_schedule(scenario, drop_probability=0.3, seed=5)
+    schedule = assemble.build_schedule(scenario, drop_probability=0.3, seed=5)
     config = dataclasses.replace(
-        sm.make_config(scenario, problem, schedule, seed=5), estimate_sigma_m=noise_m
+        assemble.make_config(scenario, problem, schedule, seed=5), estimate_sigma_m=noise_m
     )
     rounds = 400 if noise_m == 0.0 else 120
     direct = sm.simulate(problem, schedule, config, max_rounds=rounds, record=False)

@@ -8,10 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.core import dsspa, graphs
+from planner import assemble
+from planner.assemble import build_problem
+from planner.core import dsspa
 from planner.core import formation as fm
 from planner.core.baselines.reference import solve_reference
-from planner.core.objectives import build_problem
 from planner.runtime import simulate as sm
 from planner.scenario import Outage, load_scenario
 
@@ -140,15 +141,15 @@ def test_simulation_is_deterministic():
 def test_schedule_of_the_run_is_the_scenario_graph():
     sc = _load("paper-exp3")
     run = sm.run_scenario(sc, objective="paper", max_rounds=200, record=False)
-    assert run.schedule.edges == graphs.base_edges(sc)
+    assert run.schedule.edges == assemble.base_edges(sc)
 
 
 @pytest.mark.parametrize("objective", ["paper", "crlb"])
 def test_batched_simulation_commits_the_same_plan(objective):
     sc = _load("paper-exp2")
     problem = build_problem(sc, objective=objective)
-    schedule = graphs.build_schedule(sc, drop_probability=0.3)
-    config = sm.make_config(sc, problem, schedule)
+    schedule = assemble.build_schedule(sc, drop_probability=0.3)
+    config = assemble.make_config(sc, problem, schedule)
     a = sm.simulate(problem, schedule, config, max_rounds=600, record=False, batch=False)
     b = sm.simulate(problem, schedule, config, max_rounds=600, record=False, batch=True)
     assert a.converged and b.converged

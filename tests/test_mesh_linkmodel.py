@@ -8,14 +8,8 @@ import math
 
 import pytest
 
-from links.mesh.linkmodel import (
-    LinkModel,
-    Outage,
-    PerfectLinks,
-    SeededLinkModel,
-    link_uniform,
-    link_up,
-)
+from links.mesh.linkmodel import LinkModel, PerfectLinks
+from planner.core.linkmodel import Outage, SeededLinkModel, link_uniform, link_up
 
 
 def independent_uniform(seed: int, s: int, r: int, k: int) -> float:
@@ -124,7 +118,7 @@ def test_importing_the_link_model_loads_no_transport() -> None:
     import sys
 
     code = (
-        "import sys; from links.mesh import linkmodel; "
+        "import sys; from planner.core import linkmodel; "
         "bad = {'zenoh', 'threading', 'asyncio', 'socket', 'links.mesh.bus'} & set(sys.modules); "
         "print(sorted(bad))"
     )

@@ -10,9 +10,9 @@ import pytest
 
 from links.mesh.bus import MeshConfig
 from links.mesh.errors import MeshClosedError, MeshConfigError, MeshTimeoutError, WireError
-from links.mesh.linkmodel import SeededLinkModel
 from links.mesh.memory import MemoryBus, MemoryNetwork
 from links.mesh.wire import seal
+from planner.core.linkmodel import SeededLinkModel
 
 KEY = b"k" * 16
 MEMBERS = frozenset({1, 2, 3})

@@ -21,6 +21,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from meshprobe import ProbeProcess
 from sockcheck import (
     TCP_LISTEN,
     ZENOH_SCOUTING_GROUP,
@@ -31,7 +32,7 @@ from sockcheck import (
     violations,
 )
 
-from links.mesh.probe import ProbeProcess, free_loopback_port
+from links.ports import free_loopback_port
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/net/tcp").exists(), reason="needs Linux /proc")
 

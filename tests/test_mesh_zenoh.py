@@ -9,12 +9,13 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from meshprobe import ProbeProcess
 
 from links.mesh.bus import MeshConfig
 from links.mesh.errors import MeshConfigError, MeshTimeoutError
-from links.mesh.linkmodel import SeededLinkModel
-from links.mesh.probe import ProbeProcess, free_loopback_port
 from links.mesh.zenoh_bus import ZenohBus, is_loopback_endpoint, zenoh_config
+from links.ports import free_loopback_port
+from planner.core.linkmodel import SeededLinkModel
 
 KEY_HEX = "00112233445566778899aabbccddeeff"
 REASONS = (

@@ -62,11 +62,11 @@ def test_config_file_with_flags_overriding(tmp_path):
     ("text", "field", "reason"),
     [
         ("id = 2\nscenari = 'x'\n", "scenari", "unknown key"),
-        ("id = '2'\n", "id", "must be int"),
-        ("id = true\n", "id", "must be int"),
-        ("id = 2\nlisten = 'tcp/127.0.0.1:1'\n", "listen", "must be list"),
-        ("id = 2\nconnect = [7]\n", "connect", "endpoint strings"),
-        ("id = 2\nround_timeout_s = 'fast'\n", "round_timeout_s", "must be float"),
+        ("id = '2'\n", "id", "must be an integer"),
+        ("id = true\n", "id", "must be an integer"),
+        ("id = 2\nlisten = 'tcp/127.0.0.1:1'\n", "listen", "must be an array of strings"),
+        ("id = 2\nconnect = [7]\n", "connect[0]", "must be a string"),
+        ("id = 2\nround_timeout_s = 'fast'\n", "round_timeout_s", "must be a number"),
         ("id = [", None, "not valid TOML"),
     ],
 )

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from planner.assemble import build_problem
 from planner.core import formation as fm
 from planner.core import gdop
-from planner.core.objectives import build_problem
 from planner.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
+from planner.assemble import build_problem
 from planner.core import formation as fm
 from planner.core.baselines.reference import SUCCESS, brute_force, solve_reference
-from planner.core.objectives import build_problem
 from planner.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"

@@ -31,11 +31,12 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.assemble import build_problem
 from planner.core import formation as fm
 from planner.core.baselines.mayfly import solve_mayfly
 from planner.core.baselines.pso import SwarmResult, solve_pso
 from planner.core.baselines.reference import solve_reference
-from planner.core.objectives import Problem, build_problem
+from planner.core.objectives import Problem
 from planner.runtime.simulate import Traces, run_scenario
 from planner.scenario import Scenario, load_scenario
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from links.mesh.probe import free_loopback_port
+from links.ports import free_loopback_port
 from planner.core.frames import enu_to_geodetic
 from planner.errors import PlannerError
 from planner.runtime.groundstation import Observer, observer_config

@@ -14,10 +14,10 @@ import asyncio
 import logging
 import os
 import sys
-import tomllib
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from planner.config.reader import Table, parse_toml, read_text
 from planner.errors import ScenarioError
 from planner.runtime.node import Node, NodeOptions
 from planner.scenario import Scenario, load_scenario
@@ -88,51 +88,35 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 _CONFIG_KEYS = {
-    "scenario": str,
-    "id": int,
-    "listen": list,
-    "connect": list,
-    "vehicle": str,
-    "backend": str,
-    "altitude_frame": str,
-    "position_source": str,
-    "key_file": str,
-    "state_dir": str,
-    "objective": str,
-    "link_loss": float,
-    "seed": int,
-    "join_timeout_s": float,
-    "round_timeout_s": float,
-    "peer_timeout_s": float,
-    "round_period_s": float,
-    "max_rounds": int,
-    "zenoh_config_file": str,
-    "allow_non_loopback": bool,
+    "scenario": "str",
+    "id": "int",
+    "listen": "strs",
+    "connect": "strs",
+    "vehicle": "str",
+    "backend": "str",
+    "altitude_frame": "str",
+    "position_source": "str",
+    "key_file": "str",
+    "state_dir": "str",
+    "objective": "str",
+    "link_loss": "float",
+    "seed": "int",
+    "join_timeout_s": "float",
+    "round_timeout_s": "float",
+    "peer_timeout_s": "float",
+    "round_period_s": "float",
+    "max_rounds": "int",
+    "zenoh_config_file": "str",
+    "allow_non_loopback": "bool",
 }
 
 
 def read_node_config(path: Path) -> dict[str, Any]:
     """A node configuration file: flat TOML with the keys of ``parallax node``'s options."""
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ScenarioError(str(path), f"cannot read node configuration: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(str(path), f"not valid TOML: {exc}") from None
-    out: dict[str, Any] = {}
-    for key, raw in data.items():
-        value = raw
-        kind = _CONFIG_KEYS.get(key)
-        if kind is None:
-            raise ScenarioError(key, "unknown key in the node configuration")
-        ok = isinstance(value, kind) and not (kind is int and isinstance(value, bool))
-        if kind is float and isinstance(value, int) and not isinstance(value, bool):
-            value, ok = float(value), True
-        if not ok:
-            raise ScenarioError(key, f"must be {kind.__name__}, got {type(value).__name__}")
-        if kind is list and not all(isinstance(v, str) for v in value):
-            raise ScenarioError(key, "must be a list of endpoint strings")
-        out[key] = value
+    where = str(path)
+    table = Table(parse_toml(read_text(path, "node configuration"), where), "")
+    out = {key: table.get(key, kind) for key, kind in _CONFIG_KEYS.items() if table.has(key)}
+    table.done()
     base = path.parent
     for key in ("scenario", "key_file", "state_dir", "zenoh_config_file"):
         if key in out:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -142,6 +143,87 @@ def assign_layers(
         for r, c in zip(rows, cols, strict=True):
             result[free_rows[r]] = columns[c]
     return result
+
+
+class RingTooSmallError(GeometryError):
+    """A layer's ring cannot hold its UAVs inside the largest radius allowed.
+
+    Attributes:
+        layer: the layer's index.
+        size: its number of UAVs.
+        rho_lo_m: the smallest radius that holds them (non-overlap, stand-off).
+        rho_hi_m: the largest radius allowed.
+    """
+
+    def __init__(self, layer: int, size: int, rho_lo_m: float, rho_hi_m: float) -> None:
+        self.layer, self.size, self.rho_lo_m, self.rho_hi_m = layer, size, rho_lo_m, rho_hi_m
+        super().__init__(
+            f"layer {layer} cannot hold its {size} UAVs: the ring needs ρ ≥ {rho_lo_m:.2f} m "
+            f"but the largest radius is {rho_hi_m} m"
+        )
+
+
+@dataclass(frozen=True)
+class LayerPlan:
+    """What a layer is given: its axial offset, its size, and its UAVs when they are listed."""
+
+    offset_m: float
+    count: int
+    listed: tuple[int, ...] | None = None
+
+
+def build_formation(
+    target_enu_m: np.ndarray,
+    basis: np.ndarray,
+    baseline_m: float,
+    layers: Sequence[LayerPlan],
+    uav_ids: Sequence[int],
+    positions_enu_m: np.ndarray,
+    fixed: Mapping[int, int],
+    *,
+    standoff_m: float,
+    rho_hi_m: float,
+) -> Formation:
+    """The formation: UAVs assigned to layers (exact minimum climb), each layer's bounds.
+
+    Args:
+        target_enu_m: the target T ``(3,)``.
+        basis: the layer basis columns ``(e1, e2, n)``.
+        baseline_m: l.
+        layers: each layer's offset, size and (optionally) its listed UAVs.
+        uav_ids: the UAVs, in the order of ``positions_enu_m`` rows.
+        positions_enu_m: their current positions ``(N, 3)``.
+        fixed: row → layer for the UAVs whose layer is imposed.
+        standoff_m: least slant range to the target.
+        rho_hi_m: largest ring radius.
+
+    A layer's UAVs are its listed ones (in that order) or those the assignment gives it
+    (in row order). Radius bounds: ρ_lo,q = max(non-overlap, stand-off), ρ_hi = ``rho_hi_m``.
+
+    Raises:
+        GeometryError: the layer counts cannot be met.
+        RingTooSmallError: a layer's ring would have to be larger than ``rho_hi_m``.
+    """
+    assignment = assign_layers(
+        positions_enu_m,
+        target_enu_m,
+        basis,
+        [lp.offset_m for lp in layers],
+        [lp.count for lp in layers],
+        dict(fixed),
+    )
+    out = []
+    for q, lp in enumerate(layers):
+        ids = tuple(uid for row, uid in enumerate(uav_ids) if assignment[row] == q)
+        if lp.listed:
+            ids = tuple(lp.listed)
+        rho_lo = max(
+            nonoverlap_bound(len(ids), baseline_m), standoff_bound(lp.offset_m, standoff_m)
+        )
+        if rho_lo > rho_hi_m:
+            raise RingTooSmallError(q, len(ids), rho_lo, rho_hi_m)
+        out.append(Layer(q, lp.offset_m, ids, rho_lo, rho_hi_m))
+    return Formation(np.asarray(target_enu_m, float), basis, baseline_m, tuple(out))
 
 
 # --- optimal neighbour ----------------------------------------------------------------

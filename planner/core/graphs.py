@@ -6,7 +6,7 @@ the link model delivers for the message that s stamps with round t:
 
 - independent drops: each direction of each link, each round, is down with probability
   p (``[comm].drop_probability``), decided by the mesh's pure function
-  :func:`links.mesh.linkmodel.link_up` ``(seed, p, sender, receiver, round)``, so the
+  :func:`planner.core.linkmodel.link_up` ``(seed, p, sender, receiver, round)``, so the
   in-process simulation and a node on the Zenoh mesh see the same graphs;
 - scheduled outages (``[[comm.outages]]``): a link down for rounds
   ``from_round ≤ t < to_round``, both directions, or only ``link[0] → link[1]`` with
@@ -27,9 +27,8 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
-from links.mesh.linkmodel import Outage, SeededLinkModel
+from planner.core.linkmodel import SeededLinkModel
 from planner.errors import ScenarioError
-from planner.scenario import CommSpec, Scenario
 
 
 @dataclass(frozen=True)
@@ -77,44 +76,6 @@ class Schedule:
     def receivers(self, sender: int, round: int) -> tuple[int, ...]:
         """Nodes that hear ``sender``'s message of ``round``, sorted."""
         return tuple(r for r in self._out[sender] if self.model.accepts(sender, r, round))
-
-
-def base_edges(scenario: Scenario) -> frozenset[tuple[int, int]]:
-    """The scenario's undirected base edges; every pair when it has no ``[comm]`` table."""
-    if scenario.comm is None:
-        ids = sorted(scenario.uav_ids)
-        return frozenset((a, b) for i, a in enumerate(ids) for b in ids[i + 1 :])
-    return frozenset(scenario.comm.edges)
-
-
-def build_schedule(
-    scenario: Scenario,
-    *,
-    seed: int | None = None,
-    drop_probability: float | None = None,
-    extra_failures: Iterable[tuple[int, int]] = (),
-) -> Schedule:
-    """The :class:`Schedule` of a scenario; ``drop_probability`` overrides ``[comm]``'s.
-
-    ``seed`` defaults to ``[dsspa].seed``; ``extra_failures`` adds ``(uav, round)`` kills.
-    """
-    comm = scenario.comm or CommSpec(edges=tuple(sorted(base_edges(scenario))))
-    p = comm.drop_probability if drop_probability is None else float(drop_probability)
-    if not 0.0 <= p < 1.0:
-        raise ScenarioError("comm.drop_probability", f"must be in [0, 1), got {p}")
-    outages = tuple(
-        Outage(o.link[0], o.link[1], o.from_round, o.to_round, o.directed) for o in comm.outages
-    )
-    kills = {f.uav: f.round for f in comm.failures}
-    for uav, rnd in extra_failures:
-        kills[uav] = min(rnd, kills.get(uav, rnd))
-    model = SeededLinkModel(
-        seed=scenario.dsspa.seed if seed is None else int(seed),
-        p_drop=p,
-        outages=outages,
-        kills=kills,
-    )
-    return Schedule(tuple(sorted(scenario.uav_ids)), base_edges(scenario), model, comm.window)
 
 
 # --- graph properties ---------------------------------------------------------------------
@@ -261,3 +222,26 @@ def commit_hold(schedule: Schedule, rounds: int) -> int:
     ``rounds``, h = :func:`hop_delay` (a proposal crosses a link within h rounds)."""
     alive = survivors(schedule, max(rounds - 1, 0))
     return 2 * hop_delay(schedule) * max(1, diameter(alive, schedule.edges))
+
+
+def reconnecting_edges(
+    nodes: Iterable[int], edges: Iterable[tuple[int, int]]
+) -> set[tuple[int, int]]:
+    """Edges that join the connected pieces of the undirected graph (nodes, edges).
+
+    Consecutive pieces, ordered by their smallest id, are joined by the edge between their
+    smallest ids (deterministic: every node computes the same). Empty if connected.
+    """
+    ns = sorted(set(nodes))
+    parent = {i: i for i in ns}
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for a, b in edges:
+        parent[find(a)] = find(b)
+    pieces = sorted({min(j for j in ns if find(j) == find(i)) for i in ns})
+    return {(pieces[k], pieces[k + 1]) for k in range(len(pieces) - 1)}

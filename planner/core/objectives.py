@@ -43,13 +43,18 @@ differentiation (exact to rounding, no truncation error).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from planner.core import formation as fm
 from planner.core import gdop
-from planner.scenario import OBJECTIVES, PAPER_FORMS, Scenario, build_formation
+
+OBJECTIVES = ("paper", "crlb")
+"""The objectives (module docstring)."""
+PAPER_FORMS = ("exact", "simplified")
+"""The forms of the ``paper`` objective's unit cost."""
 
 
 @dataclass(frozen=True)
@@ -496,39 +501,39 @@ def initial_decision(
     return x
 
 
-def build_problem(
-    scenario: Scenario,
-    formation: fm.Formation | None = None,
+def make_problem(
+    formation: fm.Formation,
+    sigma_by_id: Mapping[int, float],
+    current_by_id: Mapping[int, np.ndarray],
     *,
-    objective: str | None = None,
-    form: str | None = None,
-    transit_weight: float | None = None,
-    sigma_rad: float | None = None,
-    current_by_id: dict[int, np.ndarray] | None = None,
+    error_model: str = "isotropic",
+    objective: str = "paper",
+    form: str = "exact",
+    transit_weight: float = 0.0,
 ) -> Problem:
-    """The :class:`Problem` of a scenario; keyword arguments override the scenario's choices.
+    """The :class:`Problem` of a formation: x_init from the UAVs' current positions and the
+    fixed slot ownership (the minimum-transit assignment at x_init, module docstring).
 
-    ``sigma_rad`` replaces every UAV's σ; ``current_by_id`` replaces the UAVs' current
-    positions (default: the scenario's initial positions).
+    Args:
+        formation: the layered formation.
+        sigma_by_id: σ_i (rad) of every UAV id.
+        current_by_id: current position (ENU m) of every UAV id.
+        error_model, objective, form, transit_weight: as :class:`Problem`'s.
+
+    Raises:
+        ValueError: an unknown objective or form, a bad weight or σ.
     """
-    formation = build_formation(scenario) if formation is None else formation
-    objective = scenario.objective.name if objective is None else objective
-    form = scenario.objective.form if form is None else form
-    mu = scenario.objective.transit_weight if transit_weight is None else float(transit_weight)
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     if form not in PAPER_FORMS:
         raise ValueError(f"form must be one of {PAPER_FORMS}, got {form!r}")
+    mu = float(transit_weight)
     if mu < 0.0 or not math.isfinite(mu):
         raise ValueError(f"transit weight must be finite and ≥ 0, got {mu}")
-    if sigma_rad is not None and not (sigma_rad > 0.0 and math.isfinite(sigma_rad)):
-        raise ValueError(f"sigma_rad must be > 0, got {sigma_rad}")
-    sigmas = {
-        u.id: (float(sigma_rad) if sigma_rad is not None else u.sigma_rad) for u in scenario.uavs
-    }
-    current = {
-        i: np.asarray(p, float) for i, p in (current_by_id or scenario.initial_positions()).items()
-    }
+    for sigma in sigma_by_id.values():
+        if not (sigma > 0.0 and math.isfinite(sigma)):
+            raise ValueError(f"sigma_rad must be > 0, got {sigma}")
+    current = {i: np.asarray(p, float) for i, p in current_by_id.items()}
     x0 = initial_decision(formation, current)
     owner: dict[int, int] = {}
     start = 0
@@ -542,8 +547,8 @@ def build_problem(
     x0.setflags(write=False)
     return Problem(
         formation=formation,
-        sigma_by_id=sigmas,
-        error_model=scenario.error_model,
+        sigma_by_id=dict(sigma_by_id),
+        error_model=error_model,
         objective=objective,
         form=form,
         transit_weight=mu,

@@ -16,7 +16,7 @@ Life of a node (``parallax node``; see ``docs/node.md``):
 7. keep publishing status for the ground station until SIGINT/SIGTERM.
 
 A member that stays silent past the peer timeout and whose liveliness token is gone is
-*lost*: the node re-plans with the formation that remains (:func:`planner.scenario.
+*lost*: the node re-plans with the formation that remains (:func:`planner.assemble.
 without_uavs`), in a new *epoch* that every survivor computes identically; messages carry
 their epoch's member list and messages of another epoch are not fused (a smaller member
 list that arrives is adopted: the survivors converge on the intersection).
@@ -46,12 +46,11 @@ import numpy as np
 
 from links.mesh.bus import Bus, MeshConfig
 from links.mesh.errors import MeshError
+from planner.assemble import Epoch, Overrides, build_epoch, build_schedule
 from planner.core import dsspa, graphs
-from planner.core.objectives import Problem, build_problem
 from planner.errors import PlannerError, ScenarioError
 from planner.plan import planfile
-from planner.runtime.simulate import make_config
-from planner.scenario import Scenario, without_uavs
+from planner.scenario import Scenario
 
 log = logging.getLogger("parallax.node")
 
@@ -109,6 +108,16 @@ class NodeOptions:
     max_rounds: int | None = None
     zenoh_config_file: Path | None = None
     allow_non_loopback: bool = False
+
+    @property
+    def overrides(self) -> Overrides:
+        """The scenario overrides, as ``parallax plan`` takes them."""
+        return Overrides(
+            objective=self.objective,
+            link_loss=self.link_loss,
+            seed=self.seed,
+            max_rounds=self.max_rounds,
+        )
 
 
 @dataclass
@@ -193,42 +202,6 @@ class ScheduleLinks:
         if sender not in self.schedule.nodes or receiver not in self.schedule.nodes:
             return False
         return self.schedule.delivers(sender, receiver, round)
-
-
-@dataclass(frozen=True)
-class Epoch:
-    """One planning attempt over a fixed member set (all derived deterministically)."""
-
-    number: int
-    members: tuple[int, ...]
-    scenario: Scenario
-    problem: Problem
-    schedule: graphs.Schedule
-    config: dsspa.DsspaConfig
-    max_rounds: int
-
-
-def build_epoch(
-    base: Scenario,
-    members: tuple[int, ...],
-    number: int,
-    options: NodeOptions,
-    current_by_id: dict[int, np.ndarray] | None = None,
-) -> Epoch:
-    """The problem, schedule and DSSPA configuration of ``members`` (as ``parallax plan``)."""
-    scenario = without_uavs(base, set(base.uav_ids) - set(members))
-    current = None
-    if current_by_id is not None:
-        current = {i: current_by_id[i] for i in scenario.uav_ids}
-    problem = build_problem(scenario, objective=options.objective, current_by_id=current)
-    schedule = graphs.build_schedule(
-        scenario, seed=options.seed, drop_probability=options.link_loss
-    )
-    rounds = scenario.dsspa.max_rounds if options.max_rounds is None else options.max_rounds
-    if number == 0:
-        graphs.check_joint_connectivity(schedule, rounds)
-    config = make_config(scenario, problem, schedule, seed=options.seed, max_rounds=rounds)
-    return Epoch(number, tuple(sorted(members)), scenario, problem, schedule, config, rounds)
 
 
 def plan_digest(plan: tuple[int, ...]) -> str:
@@ -371,7 +344,13 @@ class Node:
         while not self._stop.is_set():
             # the epoch's number is the count of members lost: the same on every survivor
             epoch_no = len(self.scenario.uav_ids) - len(self._members)
-            epoch = build_epoch(self.scenario, self._members, epoch_no, self.options, current)
+            epoch = build_epoch(
+                self.scenario,
+                self._members,
+                epoch_no,
+                self.options.overrides,
+                current_by_id=current,
+            )
             outcome = await self._plan(epoch)
             if outcome == "committed":
                 break
@@ -415,7 +394,7 @@ class Node:
     async def _join(self) -> None:
         self.status.phase = "joining"
         members = frozenset(self.scenario.uav_ids)
-        schedule = graphs.build_schedule(
+        schedule = build_schedule(
             self.scenario, seed=self.options.seed, drop_probability=self.options.link_loss
         )
         config = MeshConfig(

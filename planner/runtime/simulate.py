@@ -16,9 +16,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planner.assemble import Overrides, build_epoch
 from planner.core import agreement as ag
 from planner.core import dsspa, graphs
-from planner.core.objectives import Problem, build_problem
+from planner.core.objectives import Problem
 from planner.scenario import Scenario
 
 SUCCESS = 0
@@ -275,35 +276,6 @@ def _spread(xs: list[np.ndarray]) -> float:
 # --- from a scenario -------------------------------------------------------------------------
 
 
-def make_config(
-    scenario: Scenario,
-    problem: Problem,
-    schedule: graphs.Schedule,
-    *,
-    seed: int | None = None,
-    max_rounds: int | None = None,
-    alpha0: float | None = None,
-    tolerance: float | None = None,
-    patience: int | None = None,
-    hold_rounds: int | None = None,
-) -> dsspa.DsspaConfig:
-    """The shared :class:`~planner.core.dsspa.DsspaConfig` of a scenario (pure, same on every
-    node)."""
-    spec = scenario.dsspa
-    rounds = spec.max_rounds if max_rounds is None else max_rounds
-    return dsspa.DsspaConfig(
-        alpha0=spec.alpha0 if alpha0 is None else alpha0,
-        tolerance=spec.tolerance if tolerance is None else tolerance,
-        patience=spec.patience if patience is None else patience,
-        estimate_sigma_m=spec.estimate_sigma_m,
-        seed=spec.seed if seed is None else int(seed),
-        ack_window=spec.ack_window,
-        hold_rounds=graphs.commit_hold(schedule, rounds) if hold_rounds is None else hold_rounds,
-        min_separation_m=scenario.min_separation_m,
-        precond=tuple(float(v) for v in dsspa.preconditioner(problem)),
-    )
-
-
 @dataclass(frozen=True)
 class Run:
     """Everything :func:`run_scenario` built and got."""
@@ -337,27 +309,27 @@ def run_scenario(
     (links and target-estimate noise); ``failures`` adds ``(uav, round)`` node kills.
     Raises :class:`~planner.errors.ScenarioError` if Assumption 1 cannot hold.
     """
-    problem = build_problem(
+    epoch = build_epoch(
         scenario,
-        objective=objective,
-        form=form,
-        transit_weight=transit_weight,
-        sigma_rad=sigma_rad,
+        overrides=Overrides(
+            objective=objective,
+            form=form,
+            sigma_rad=sigma_rad,
+            transit_weight=transit_weight,
+            link_loss=link_loss,
+            seed=seed,
+            max_rounds=max_rounds,
+        ),
+        failures=failures,
+        check_connectivity=check_connectivity,
     )
-    rounds = scenario.dsspa.max_rounds if max_rounds is None else max_rounds
-    schedule = graphs.build_schedule(
-        scenario, seed=seed, drop_probability=link_loss, extra_failures=failures
-    )
-    if check_connectivity:
-        graphs.check_joint_connectivity(schedule, rounds)
-    config = make_config(scenario, problem, schedule, seed=seed, max_rounds=rounds)
     result = simulate(
-        problem,
-        schedule,
-        config,
-        max_rounds=rounds,
+        epoch.problem,
+        epoch.schedule,
+        epoch.config,
+        max_rounds=epoch.max_rounds,
         record=record,
         progress=progress,
         count_bytes=count_bytes,
     )
-    return Run(problem, schedule, config, result, rounds)
+    return Run(epoch.problem, epoch.schedule, epoch.config, result, epoch.max_rounds)

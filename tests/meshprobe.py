@@ -1,6 +1,6 @@
-"""A small mesh peer for tests, benchmarks and checking a deployment by hand.
+"""A small mesh peer for the tests and benchmarks (not shipped: it lives beside the tests).
 
-``python -m links.mesh.probe peer ...`` joins a mission as one node over Zenoh, runs
+``python tests/meshprobe.py peer ...`` joins a mission as one node over Zenoh, runs
 ``--rounds`` lock-step rounds (publish a ``state`` whose ``x`` is a known function of
 sender and round, wait for every peer the link model lets it hear, or the round timeout),
 exchanges a final ``status``, asks every peer for its info, and prints JSON lines on
@@ -10,7 +10,7 @@ JSON object of minimum rejection counts, waits (up to ``--hold-timeout``) until 
 counters reach them, and only then prints the report; ``--heartbeat S`` makes it publish
 a ``status`` every S seconds meanwhile.
 
-``python -m links.mesh.probe adversary ...`` joins as an observer, captures one message of
+``python tests/meshprobe.py adversary ...`` joins as an observer, captures one message of
 each member, then puts garbage, a wrong version, a wrong mission, a
 non-member sender, non-finite values, a wrong dimension, forged tags and verbatim replays
 of the captured messages (state, or the status heartbeats of ``peer --hold --heartbeat``)
@@ -24,29 +24,23 @@ import argparse
 import json
 import os
 import queue
-import socket
 import subprocess
 import sys
 import threading
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from links.mesh.bus import MeshConfig
-from links.mesh.linkmodel import PerfectLinks, SeededLinkModel
+from links.mesh.linkmodel import PerfectLinks
 from links.mesh.wire import WIRE_VERSION, Envelope, canonical
 from links.mesh.zenoh_bus import LOOPBACK_LISTEN, ZenohBus, zenoh_config
-
-
-def free_loopback_port() -> int:
-    """A TCP port free on 127.0.0.1 right now (another process may take it later)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+from planner.core.linkmodel import SeededLinkModel
 
 
 class ProbeProcess:
-    """``python -m links.mesh.probe ARGV`` as a child process with line-based JSON I/O.
+    """``python tests/meshprobe.py ARGV`` as a child process with line-based JSON I/O.
 
     Stdout lines are parsed as JSON events by a reader thread; stderr is kept for error
     messages. Use as a context manager: on exit the child is killed (by its own handle)
@@ -56,7 +50,7 @@ class ProbeProcess:
     def __init__(self, argv: Sequence[str], *, python: str = sys.executable) -> None:
         self.argv = list(argv)
         self.proc = subprocess.Popen(
-            [python, "-m", "links.mesh.probe", *self.argv],
+            [python, str(Path(__file__).resolve()), *self.argv],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
@@ -342,7 +336,7 @@ def run_adversary(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m links.mesh.probe", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python tests/meshprobe.py", description=__doc__)
     sub = parser.add_subparsers(dest="role", required=True)
     for role in ("peer", "adversary"):
         p = sub.add_parser(role)

@@ -1,0 +1,12 @@
+"""Loopback ports for the local formation demo, tests and benchmarks."""
+
+from __future__ import annotations
+
+import socket
+
+
+def free_loopback_port() -> int:
+    """A TCP port free on 127.0.0.1 right now (another process may take it later)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
