@@ -355,9 +355,7 @@ def _comm(t: Table | None, ids: set[int]) -> CommSpec | None:
         directed = ot.data.get("directed", False)
         ot.used.add("directed")
         if not isinstance(directed, bool):
-            raise ScenarioError(
-                ot.sub("directed"), f"must be a boolean, got {type_name(directed)}"
-            )
+            raise ScenarioError(ot.sub("directed"), f"must be a boolean, got {type_name(directed)}")
         ot.done()
         outages.append(Outage((link[0], link[1]), a, b, directed))
     failures = []

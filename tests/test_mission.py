@@ -14,6 +14,7 @@ from links.mavlink.items import MissionItem, e7_to_deg
 from links.mavlink.link import GlobalPosition, HomePosition
 from planner.core.frames import GeodeticOrigin
 from planner.errors import ScenarioError
+from planner.plan.document import load_plan, parse_plan
 from planner.plan.mission import (
     MissionBuildError,
     altitude_from_frame,
@@ -21,8 +22,6 @@ from planner.plan.mission import (
     build_mission,
     enu_to_item,
     item_to_enu,
-    load_plan,
-    parse_plan,
 )
 
 M = mavutil.mavlink

@@ -11,7 +11,8 @@ from pymavlink import mavutil
 
 from links.mavlink.autopilots import Autopilot
 from links.mavlink.link import GlobalPosition, HomePosition
-from planner.plan.mission import build_mission, parse_plan
+from planner.plan.document import parse_plan
+from planner.plan.mission import build_mission
 from planner.plan.qgc import plan_document, write_plan
 
 M = mavutil.mavlink

@@ -169,10 +169,7 @@ def test_preview_offline_from_a_plan_file(tmp_path):
         cwd=ROOT,
         timeout=120,
     )
-    report = json.loads(check.read_text())
-    plan = {**report, **report["paper_optimum"], "objective": "paper"}
-    plan_file = tmp_path / "plan.json"
-    plan_file.write_text(json.dumps(plan))
+    plan_file = check  # the check report's paper optimum is a plan the preview reads
     out = tmp_path / "pictures"
     proc = subprocess.run(
         _cli(

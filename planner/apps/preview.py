@@ -22,8 +22,9 @@ from links.mavlink.link import GlobalPosition, HomePosition
 from links.mesh.errors import MeshError
 from planner.apps import plots
 from planner.core.frames import enu_to_geodetic
-from planner.errors import PlannerError
-from planner.plan.mission import build_mission, parse_plan
+from planner.errors import PlannerError, ScenarioError
+from planner.plan.document import Plan, parse_plan
+from planner.plan.mission import build_mission
 from planner.plan.qgc import write_plan
 from planner.runtime.groundstation import Observer, observer_config
 from planner.scenario import Scenario
@@ -41,9 +42,9 @@ def committed_everywhere(obs: Observer) -> bool:
     return bool(members) and all(s.get("committed") for s in mine) and len(digests) == 1
 
 
-def fetch_plan(obs: Observer, timeout: float = 5.0) -> tuple[dict[str, Any], dict[int, Any]]:
+def fetch_plan(obs: Observer, timeout: float = 5.0) -> tuple[Plan, dict[int, Any]]:
     """The committed plan (from a node's info queryable) and each member's vehicle state."""
-    plan = None
+    plan: Plan | None = None
     vehicles: dict[int, Any] = {}
     for uid in sorted(obs.statuses):
         if not obs.statuses[uid].get("committed"):
@@ -54,23 +55,35 @@ def fetch_plan(obs: Observer, timeout: float = 5.0) -> tuple[dict[str, Any], dic
             continue
         vehicles[uid] = info.get("vehicle_state")
         if plan is None and info.get("plan"):
-            plan = info["plan"]
+            plan = parse_plan(info["plan"])
     if plan is None:
         raise PlannerError("no node answered with its committed plan")
     return plan, vehicles
 
 
-def describe_plan(plan: dict[str, Any]) -> str:
+REQUIRED_FOR_PREVIEW = ("gdop_m", "gdop_bound_m", "target_enu_m", "layer_axis", "layers")
+"""What a plan must say, beside its slots, for the preview to draw it."""
+
+
+def check_previewable(plan: Plan) -> Plan:
+    """The plan, if it has every field the preview draws; else one clear error."""
+    for name in REQUIRED_FOR_PREVIEW:
+        if getattr(plan, name) is None:
+            raise ScenarioError(name, "is required to preview a plan but the plan has none")
+    return plan
+
+
+def describe_plan(plan: Plan) -> str:
     lines = [
-        f"plan ({plan.get('objective')}): network GDOP {plan['gdop_m']:.3f} m, physical bound "
-        f"{plan['gdop_bound_m']:.3f} m, {len(plan['uavs'])} UAVs",
+        f"plan ({plan.objective}): network GDOP {plan.gdop_m:.3f} m, physical bound "
+        f"{plan.gdop_bound_m:.3f} m, {len(plan.uavs)} UAVs",
         " uav  layer      East [m]     North [m]        Up [m]   lat [deg]    lon [deg]  alt [m]",
     ]
-    for u in plan["uavs"]:
-        e, n, up = u["enu_m"]
+    for u in plan.uavs:
+        e, n, up = u.enu_m
         lines.append(
-            f" {u['id']:>3}  {u['layer']:>5}  {e:>12.1f}  {n:>12.1f}  {up:>12.1f}  "
-            f"{u['lat_deg']:>10.6f}  {u['lon_deg']:>11.6f}  {u['alt_m']:>7.1f}"
+            f" {u.id:>3}  {u.layer:>5}  {e:>12.1f}  {n:>12.1f}  {up:>12.1f}  "
+            f"{u.lat_deg:>10.6f}  {u.lon_deg:>11.6f}  {u.alt_m:>7.1f}"
         )
     return "\n".join(lines)
 
@@ -87,7 +100,7 @@ def _nominal_vehicle(scenario: Scenario, uid: int) -> tuple[GlobalPosition, Home
 
 def write_outputs(
     scenario: Scenario,
-    plan: dict[str, Any],
+    plan: Plan,
     out: Path,
     *,
     vehicles: dict[int, Any] | None = None,
@@ -95,17 +108,16 @@ def write_outputs(
 ) -> list[Path]:
     """Pictures and one QGroundControl ``.plan`` per vehicle; returns the files written."""
     out.mkdir(parents=True, exist_ok=True)
+    doc = plan.to_json()
     written = [
-        plots.plot_formation_3d(plan, out / "formation-3d.png"),
+        plots.plot_formation_3d(doc, out / "formation-3d.png"),
         plots.plot_formation_top(
-            plan, out / "formation-top.png", min_separation_m=scenario.min_separation_m
+            doc, out / "formation-top.png", min_separation_m=scenario.min_separation_m
         ),
     ]
     if history:
         written.append(plots.plot_consensus(history, out / "consensus.png"))
-    parsed = parse_plan(plan)
-    for u in plan["uavs"]:
-        uid = u["id"]
+    for uid in plan.uav_ids:
         state = (vehicles or {}).get(uid)
         if state:
             position = GlobalPosition(**state["position"])
@@ -114,9 +126,9 @@ def write_outputs(
         else:
             position, home = _nominal_vehicle(scenario, uid)
             autopilot = Autopilot.PX4
-        items = build_mission(parsed.uav(uid), position, home)
+        items = build_mission(plan.uav(uid), position, home)
         written.append(write_plan(out / f"uav{uid}.plan", items, home, autopilot=autopilot))
-    (out / "plan.json").write_text(json.dumps(plan, indent=2) + "\n", encoding="utf-8")
+    (out / "plan.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
     written.append(out / "plan.json")
     return written
 
@@ -150,6 +162,7 @@ def run_live(
             return 1
         show(obs.table())
         plan, vehicles = fetch_plan(obs)
+        check_previewable(plan)
         show(describe_plan(plan))
         if out is not None:
             for path in write_outputs(scenario, plan, out, vehicles=vehicles, history=obs.history):

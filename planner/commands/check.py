@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 
 from planner.core import formation as fm
-from planner.plan import planfile
+from planner.core import gdop
+from planner.plan.document import frame_json, layers_of, uavs_of
 from planner.scenario import Scenario, build_formation, load_scenario
 
 
@@ -27,24 +28,39 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def check_report(scenario: Scenario) -> dict[str, Any]:
-    """The report of ``parallax check`` as a JSON-ready dict."""
+    """The report of ``parallax check`` as a JSON-ready dict (its ``paper_optimum`` is a
+    plan that ``parallax upload`` and ``parallax preview`` accept)."""
     formation = build_formation(scenario)
     current = scenario.initial_positions()
     x = fm.paper_optimum(formation, current)
     positions = fm.order_slots_for_uavs(formation, x, current)
     ids = tuple(sorted(positions))
     fm.check_separation(np.array([positions[i] for i in ids]), ids, scenario.min_separation_m)
-    gdop_m, bound_m = planfile.plan_gdop(scenario, positions)
+    gdop_m, bound_m = gdop.gdop_and_bound(
+        positions,
+        scenario.sigmas(),
+        scenario.target_enu_m,
+        scenario.error_model,
+        formation.basis[:, 2],
+    )
     sep, _, _ = fm.min_separation(np.array([positions[i] for i in ids]))
+    frame = frame_json(
+        scenario.origin,
+        scenario.target_enu_m,
+        scenario.layer_axis,
+        scenario.error_model,
+        layers_of(formation),
+    )
+    uavs = uavs_of(scenario.origin, formation, positions, scenario.sigmas())
     return {
         "scenario": scenario.name,
-        **planfile.scenario_json(scenario, formation),
+        **frame,
         "safe_separation_m": scenario.safe_separation_m,
         "baseline_m": scenario.baseline_m,
         "min_separation_m": scenario.min_separation_m,
         "paper_optimum": {
             "x": [float(v) for v in x],
-            "uavs": planfile.uavs_json(scenario, formation, positions),
+            "uavs": [u.to_json() for u in uavs],
             "gdop_m": gdop_m,
             "closest_pair_m": sep,
         },

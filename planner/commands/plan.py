@@ -10,19 +10,18 @@ holds the lowest surviving node's estimate with ``converged: false``), 2 on erro
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from planner.core import formation as fm
-from planner.core import gdop
 from planner.errors import PlannerError
-from planner.plan import planfile
+from planner.plan.document import Plan, Reference, RunReport, build_plan
 from planner.runtime.simulate import Run, run_scenario
 from planner.scenario import OBJECTIVES, PAPER_FORMS, Scenario, load_scenario
 
@@ -78,7 +77,7 @@ def _failures(specs: list[str]) -> list[tuple[int, int]]:
     return out
 
 
-def _reference(run: Run) -> dict[str, Any]:
+def _reference(run: Run, dsspa_gdop_m: float) -> Reference:
     try:
         from planner.core.baselines import reference
     except ImportError as exc:  # pragma: no cover - depends on the baselines work
@@ -86,62 +85,64 @@ def _reference(run: Run) -> dict[str, Any]:
             f"--reference needs planner.core.baselines.reference.solve_reference, "
             f"not available: {exc}"
         ) from None
-    if not hasattr(reference, "solve_reference"):  # pragma: no cover
-        raise ReferenceUnavailableError("planner.core.baselines.reference has no solve_reference")
     res = reference.solve_reference(run.problem, seed=0)
-    return {
-        "gdop_m": float(res.gdop_m),
-        "cost": float(res.cost),
-        "x": [float(v) for v in res.x],
-        "message": str(getattr(res, "message", "")),
-    }
+    return Reference(
+        gdop_m=float(res.gdop_m),
+        cost=float(res.cost),
+        x=tuple(float(v) for v in res.x),
+        message=str(getattr(res, "message", "")),
+        dsspa_over_reference=dsspa_gdop_m / float(res.gdop_m),
+    )
 
 
 def plan_report(
-    scenario: Scenario, run: Run, *, link_loss: float, seed: int, wall_s: float
-) -> dict[str, Any]:
-    """The JSON of ``parallax plan`` (see docs/dsspa.md)."""
+    scenario: Scenario,
+    run: Run,
+    *,
+    link_loss: float,
+    seed: int,
+    wall_s: float,
+    reference: bool = False,
+) -> Plan:
+    """The plan ``parallax plan`` writes, with its run report (see docs/dsspa.md)."""
     res = run.result
     problem = run.problem
     x = res.x if res.x is not None else res.states[min(res.alive)].x
     positions = problem.positions(x)
-    ids = tuple(sorted(positions))
-    pos = np.array([positions[i] for i in ids])
-    sigmas = np.array([problem.sigma_by_id[i] for i in ids])
-    axis = problem.formation.basis[:, 2]
-    gdop_m = gdop.network_gdop(pos, scenario.target_enu_m, sigmas, scenario.error_model, axis)
-    bound_m = gdop.gdop_bound(pos, scenario.target_enu_m, sigmas, scenario.error_model, axis)
-    closest, _, _ = fm.min_separation(pos)
+    closest, _, _ = fm.min_separation(np.array([positions[i] for i in sorted(positions)]))
     lowest = res.states[min(res.alive)]
-    uavs = planfile.uavs_json(scenario, problem.formation, positions)
-    for u in uavs:
-        u["sigma_rad"] = problem.sigma_by_id[u["id"]]
-    return {
-        "scenario": scenario.name,
-        "objective": problem.objective,
-        "form": problem.form,
-        "transit_weight": problem.transit_weight,
-        "converged": res.converged,
-        "status": res.message,
-        "rounds": res.rounds,
-        "first_converged_round": res.first_converged,
-        "commit_round": res.commit_round,
-        "disagreement": res.disagreement,
-        "x": [float(v) for v in x],
-        "x_running_average": None if lowest.x_avg is None else [float(v) for v in lowest.x_avg],
-        "gdop_m": gdop_m,
-        "gdop_bound_m": bound_m,
-        "cost": problem.global_cost(x),
-        "closest_pair_m": closest,
-        "min_separation_m": scenario.min_separation_m,
-        **planfile.scenario_json(scenario, problem.formation),
-        "uavs": uavs,
-        "alive": list(res.alive),
-        "link_loss": link_loss,
-        "seed": seed,
-        "messages": res.messages,
-        "wall_s": wall_s,
-    }
+    report = RunReport(
+        form=problem.form,
+        transit_weight=problem.transit_weight,
+        status=res.message,
+        first_converged_round=res.first_converged,
+        commit_round=res.commit_round,
+        x_running_average=None if lowest.x_avg is None else tuple(float(v) for v in lowest.x_avg),
+        cost=problem.global_cost(x),
+        closest_pair_m=closest,
+        min_separation_m=scenario.min_separation_m,
+        alive=tuple(res.alive),
+        link_loss=link_loss,
+        seed=seed,
+        messages=res.messages,
+        wall_s=wall_s,
+    )
+    plan = build_plan(
+        problem,
+        x,
+        scenario.origin,
+        scenario.layer_axis,
+        converged=res.converged,
+        rounds=res.rounds,
+        disagreement=res.disagreement,
+        mission=scenario.name,
+        run=report,
+    )
+    if reference:
+        assert plan.gdop_m is not None
+        ref = _reference(run, plan.gdop_m)
+        plan = dataclasses.replace(plan, run=dataclasses.replace(report, reference=ref))
+    return plan
 
 
 def run(args: argparse.Namespace) -> int:
@@ -179,14 +180,12 @@ def run(args: argparse.Namespace) -> int:
         progress=None if args.quiet else progress,
     )
     wall = time.perf_counter() - t0
-    report = plan_report(scenario, result, link_loss=loss, seed=seed, wall_s=wall)
-    if args.reference:
-        ref = _reference(result)
-        ref["dsspa_over_reference"] = report["gdop_m"] / ref["gdop_m"]
-        report["reference"] = ref
+    plan = plan_report(
+        scenario, result, link_loss=loss, seed=seed, wall_s=wall, reference=args.reference
+    )
     res = result.result
     print(
-        f"scenario {scenario.name}: objective {report['objective']}, "
+        f"scenario {scenario.name}: objective {plan.objective}, "
         f"{len(scenario.uavs)} UAVs, link loss {loss:g}, seed {seed}"
     )
     ref_name = "the plan" if res.converged else f"UAV {min(res.alive)}'s estimate"
@@ -195,23 +194,24 @@ def run(args: argparse.Namespace) -> int:
         f"(first convergence round {res.first_converged}, commit round {res.commit_round}); "
         f"max node distance to {ref_name} {res.disagreement:.2e}; wall {wall:.2f} s"
     )
-    for q, layer in enumerate(report["layers"]):
-        rho, phi = report["x"][2 * q], report["x"][2 * q + 1]
+    assert plan.x is not None and plan.layers is not None and plan.run is not None
+    for q, layer in enumerate(plan.layers):
+        rho, phi = plan.x[2 * q], plan.x[2 * q + 1]
         print(
-            f"  layer {q}: rho = {rho:.3f} m (bounds {layer['rho_lo_m']:.2f}.."
-            f"{layer['rho_hi_m']:.2f}), rotation = {math.degrees(phi):.4f} deg"
+            f"  layer {q}: rho = {rho:.3f} m (bounds {layer.rho_lo_m:.2f}.."
+            f"{layer.rho_hi_m:.2f}), rotation = {math.degrees(phi):.4f} deg"
         )
     print(
-        f"network GDOP {report['gdop_m']:.3f} m; physical bound {report['gdop_bound_m']:.3f} m; "
-        f"closest pair {report['closest_pair_m']:.2f} m"
+        f"network GDOP {plan.gdop_m:.3f} m; physical bound {plan.gdop_bound_m:.3f} m; "
+        f"closest pair {plan.run.closest_pair_m:.2f} m"
     )
-    if "reference" in report:
-        ref = report["reference"]
+    ref = plan.run.reference
+    if ref is not None:
         print(
-            f"centralised reference GDOP {ref['gdop_m']:.3f} m "
-            f"(DSSPA / reference = {ref['dsspa_over_reference']:.6f})"
+            f"centralised reference GDOP {ref.gdop_m:.3f} m "
+            f"(DSSPA / reference = {ref.dsspa_over_reference:.6f})"
         )
     if args.json:
-        args.json.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+        args.json.write_text(json.dumps(plan.to_json(), indent=2) + "\n", encoding="utf-8")
         print(f"wrote {args.json}")
     return 0 if res.converged else 1

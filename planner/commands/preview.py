@@ -11,11 +11,11 @@ the plan's pictures and one QGroundControl ``.plan`` file per vehicle.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from planner.commands.node import read_key
 from planner.errors import ScenarioError
+from planner.plan.document import load_plan
 from planner.scenario import load_scenario
 
 
@@ -46,10 +46,7 @@ def run(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     if args.plan is not None:
-        try:
-            plan = json.loads(args.plan.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as exc:
-            raise ScenarioError(str(args.plan), f"cannot read the plan: {exc}") from None
+        plan = preview.check_previewable(load_plan(args.plan))
         print(preview.describe_plan(plan))
         if args.out is not None:
             for path in preview.write_outputs(scenario, plan, args.out):

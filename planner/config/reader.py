@@ -70,9 +70,9 @@ def parse_json(text: str, where: str = "(file)") -> Any:
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ScenarioError(where, f"not valid JSON: {exc}") from None
+        raise ScenarioError(where, f"not JSON: {exc}") from None
     except RecursionError:
-        raise ScenarioError(where, "not valid JSON: nested too deeply") from None
+        raise ScenarioError(where, "not JSON: nested too deeply") from None
 
 
 def type_name(v: Any) -> str:

@@ -17,6 +17,8 @@ and two sensors give exactly the unit formula of :func:`unit_gdop`.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 
 from planner.errors import GeometryError
@@ -109,6 +111,24 @@ def gdop_bound(
     info = fisher_information(sensors_enu, target_enu, sigma_rad, model, axis)
     dim = info.shape[0]
     return float(dim / np.sqrt(np.trace(info)))
+
+
+def gdop_and_bound(
+    positions_by_id: Mapping[int, np.ndarray],
+    sigma_by_id: Mapping[int, float],
+    target_enu: np.ndarray,
+    model: str = "isotropic",
+    axis: np.ndarray | None = None,
+) -> tuple[float, float]:
+    """(network GDOP, physical lower bound) in metres of sensors keyed by UAV id, each with
+    its σ (rad): the GDOP figures of a plan."""
+    ids = sorted(positions_by_id)
+    sensors = np.array([positions_by_id[i] for i in ids])
+    sigma = np.array([sigma_by_id[i] for i in ids])
+    return (
+        network_gdop(sensors, target_enu, sigma, model, axis),
+        gdop_bound(sensors, target_enu, sigma, model, axis),
+    )
 
 
 def unit_gdop(

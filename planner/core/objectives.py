@@ -245,29 +245,21 @@ class Problem:
         units = np.array(fm.unit_pairs(self.formation), dtype=int).reshape(-1, 2)
         return float(np.sum(_unit_costs(p, t, self._row_sigma(), units, self, False)[0]))
 
+    def gdop_and_bound_m(self, positions_by_id: Mapping[int, np.ndarray]) -> tuple[float, float]:
+        """(network GDOP, physical lower bound) in metres of UAVs at ``positions_by_id``
+        (ENU m) at the true target, with each UAV's σ (:func:`gdop.gdop_and_bound`)."""
+        f = self.formation
+        return gdop.gdop_and_bound(
+            positions_by_id, self.sigma_by_id, f.target_enu_m, self.error_model, f.basis[:, 2]
+        )
+
     def gdop_m(self, x: np.ndarray) -> float:
         """Network GDOP (m) of formation x (:meth:`positions`) at the true target."""
-        pos = self.positions(x)
-        ids = sorted(pos)
-        return gdop.network_gdop(
-            np.array([pos[i] for i in ids]),
-            self.formation.target_enu_m,
-            np.array([self.sigma_by_id[i] for i in ids]),
-            self.error_model,
-            self.formation.basis[:, 2],
-        )
+        return self.gdop_and_bound_m(self.positions(x))[0]
 
     def gdop_bound_m(self, x: np.ndarray) -> float:
         """Physical lower bound (m) on the network GDOP at the ranges of formation x."""
-        pos = self.positions(x)
-        ids = sorted(pos)
-        return gdop.gdop_bound(
-            np.array([pos[i] for i in ids]),
-            self.formation.target_enu_m,
-            np.array([self.sigma_by_id[i] for i in ids]),
-            self.error_model,
-            self.formation.basis[:, 2],
-        )
+        return self.gdop_and_bound_m(self.positions(x))[1]
 
     # --- internals ---------------------------------------------------------------------
 

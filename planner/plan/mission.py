@@ -14,23 +14,14 @@ Altitude frames:
 - ``"relative"``: ``MAV_FRAME_GLOBAL_RELATIVE_ALT_INT``, ``z = alt_amsl − home_amsl``;
 - ``"amsl"``: ``MAV_FRAME_GLOBAL_INT``, ``z = alt_amsl``.
 
-Plan files (JSON): ``parallax plan --json`` writes ``origin`` and top-level ``uavs``;
-``parallax check --json`` writes ``origin`` and ``paper_optimum.uavs``. :func:`parse_plan`
-accepts both (top-level ``uavs`` first) and refuses a plan marked ``converged: false``,
-strictly: every UAV entry has exactly the fields
-``id``, ``layer``, ``enu_m``, ``lat_deg``, ``lon_deg``, ``alt_m`` (metres AMSL),
-``sigma_rad``, and its geodetic slot must agree with ``enu_m`` about ``origin`` (pymap3d).
-Errors are :class:`~planner.errors.ScenarioError` naming the field.
+The slot comes from a plan (:class:`planner.plan.document.PlanUav`).
 """
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 import pymap3d
@@ -40,6 +31,7 @@ from links.mavlink.items import MissionItem, canonical_frame, deg_to_e7
 from links.mavlink.link import GlobalPosition, HomePosition, valid_position
 from planner.core.frames import GeodeticOrigin
 from planner.errors import PlannerError, ScenarioError
+from planner.plan.document import PlanUav
 
 _M = mavutil.mavlink
 
@@ -48,164 +40,12 @@ ALTITUDE_FRAMES: dict[str, int] = {
     "relative": _M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     "amsl": _M.MAV_FRAME_GLOBAL_INT,
 }
-UAV_FIELDS = ("id", "layer", "enu_m", "lat_deg", "lon_deg", "alt_m", "sigma_rad")
-ORIGIN_FIELDS = ("lat_deg", "lon_deg", "alt_m")
-SLOT_AGREEMENT_M = 0.5
-"""How far a UAV's ``lat_deg``/``lon_deg``/``alt_m`` may be from ``origin + enu_m``."""
 ON_GROUND_BELOW_M = 1.0
 """Below this height above home a vehicle counts as on the ground (takeoff first)."""
 
 
 class MissionBuildError(PlannerError, ValueError):
     """A mission cannot be built (e.g. the vehicle reported no valid position)."""
-
-
-# ---------------------------------------------------------------------------------------
-# Plan files
-# ---------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class PlanUav:
-    """One UAV's slot in a plan: ENU metres about the plan origin, and the same point
-    geodetically (degrees, metres AMSL)."""
-
-    id: int
-    layer: int
-    enu_m: tuple[float, float, float]
-    lat_deg: float
-    lon_deg: float
-    alt_m: float
-    sigma_rad: float
-
-
-@dataclass(frozen=True)
-class Plan:
-    """A committed plan: its origin and its UAV slots (sorted by id)."""
-
-    origin: GeodeticOrigin
-    uavs: tuple[PlanUav, ...]
-
-    def uav(self, uav_id: int) -> PlanUav:
-        """The slot of UAV ``uav_id``.
-
-        Raises:
-            ScenarioError: no UAV of that id (field ``uavs``).
-        """
-        for u in self.uavs:
-            if u.id == uav_id:
-                return u
-        ids = ", ".join(str(u.id) for u in self.uavs)
-        raise ScenarioError("uavs", f"no UAV with id {uav_id} (ids: {ids})")
-
-
-def _number(value: Any, field: str, *, integer: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ScenarioError(field, f"expected a number, got {type(value).__name__}")
-    if integer and not isinstance(value, int):
-        raise ScenarioError(field, f"expected an integer, got {value!r}")
-    if not math.isfinite(value):
-        raise ScenarioError(field, f"must be finite, got {value!r}")
-    return value
-
-
-def _exact_keys(obj: Any, field: str, keys: Sequence[str]) -> dict[str, Any]:
-    if not isinstance(obj, dict):
-        raise ScenarioError(field, f"expected an object, got {type(obj).__name__}")
-    missing = [k for k in keys if k not in obj]
-    if missing:
-        raise ScenarioError(f"{field}.{missing[0]}", "missing")
-    unknown = sorted(set(obj) - set(keys))
-    if unknown:
-        raise ScenarioError(f"{field}.{unknown[0]}", "unknown key")
-    return obj
-
-
-def _lat_lon(d: dict[str, Any], field: str) -> tuple[float, float]:
-    lat = _number(d["lat_deg"], f"{field}.lat_deg")
-    lon = _number(d["lon_deg"], f"{field}.lon_deg")
-    if not -90.0 <= lat <= 90.0:
-        raise ScenarioError(f"{field}.lat_deg", f"{lat} outside [-90, 90]")
-    if not -180.0 <= lon <= 180.0:
-        raise ScenarioError(f"{field}.lon_deg", f"{lon} outside [-180, 180]")
-    return lat, lon
-
-
-def parse_plan(data: Any) -> Plan:
-    """Validate a decoded plan JSON document (pure).
-
-    Raises:
-        ScenarioError: the first problem, with its field path (``uavs[2].alt_m``,
-            ``paper_optimum.uavs[0].enu_m``, ``origin.lat_deg``…).
-    """
-    if not isinstance(data, dict):
-        raise ScenarioError("(plan)", f"expected a JSON object, got {type(data).__name__}")
-    if data.get("converged") is False:
-        raise ScenarioError(
-            "converged", "the plan was not committed (converged: false); refusing to fly it"
-        )
-    if "origin" not in data:
-        raise ScenarioError("origin", "missing")
-    origin_d = _exact_keys(data["origin"], "origin", ORIGIN_FIELDS)
-    olat, olon = _lat_lon(origin_d, "origin")
-    origin = GeodeticOrigin(olat, olon, _number(origin_d["alt_m"], "origin.alt_m"))
-    if "uavs" in data:
-        uavs_raw, base = data["uavs"], "uavs"
-    elif isinstance(data.get("paper_optimum"), dict) and "uavs" in data["paper_optimum"]:
-        uavs_raw, base = data["paper_optimum"]["uavs"], "paper_optimum.uavs"
-    else:
-        raise ScenarioError("uavs", "missing (neither uavs nor paper_optimum.uavs)")
-    if not isinstance(uavs_raw, list) or not uavs_raw:
-        raise ScenarioError(base, "expected a non-empty list of UAV entries")
-    uavs: list[PlanUav] = []
-    seen: set[int] = set()
-    for i, raw in enumerate(uavs_raw):
-        field = f"{base}[{i}]"
-        d = _exact_keys(raw, field, UAV_FIELDS)
-        uid = int(_number(d["id"], f"{field}.id", integer=True))
-        if uid in seen:
-            raise ScenarioError(f"{field}.id", f"duplicate UAV id {uid}")
-        seen.add(uid)
-        layer = int(_number(d["layer"], f"{field}.layer", integer=True))
-        if layer < 0:
-            raise ScenarioError(f"{field}.layer", f"must be >= 0, got {layer}")
-        enu = d["enu_m"]
-        if not isinstance(enu, list) or len(enu) != 3:
-            raise ScenarioError(f"{field}.enu_m", "expected [east, north, up] in metres")
-        enu_t = tuple(_number(v, f"{field}.enu_m[{k}]") for k, v in enumerate(enu))
-        lat, lon = _lat_lon(d, field)
-        alt = _number(d["alt_m"], f"{field}.alt_m")
-        sigma = _number(d["sigma_rad"], f"{field}.sigma_rad")
-        if sigma <= 0:
-            raise ScenarioError(f"{field}.sigma_rad", f"must be > 0, got {sigma}")
-        e, n, u = pymap3d.geodetic2enu(lat, lon, alt, origin.lat_deg, origin.lon_deg, origin.alt_m)
-        off = math.dist((float(e), float(n), float(u)), enu_t)
-        if off > SLOT_AGREEMENT_M:
-            raise ScenarioError(
-                f"{field}.lat_deg",
-                f"lat_deg/lon_deg/alt_m are {off:.2f} m from origin + enu_m "
-                f"(allowed {SLOT_AGREEMENT_M} m)",
-            )
-        uavs.append(PlanUav(uid, layer, enu_t, lat, lon, alt, sigma))  # type: ignore[arg-type]
-    return Plan(origin, tuple(sorted(uavs, key=lambda u: u.id)))
-
-
-def load_plan(path: str | Path) -> Plan:
-    """Read and validate a plan JSON file (see :func:`parse_plan`).
-
-    Raises:
-        ScenarioError: unreadable file, invalid JSON (field ``(file)``), or a bad field.
-    """
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ScenarioError("(file)", f"cannot read {p}: {exc.strerror or exc}") from exc
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ScenarioError("(file)", f"{p} is not JSON: {exc}") from exc
-    return parse_plan(data)
 
 
 # ---------------------------------------------------------------------------------------

@@ -688,7 +688,8 @@ class Node:
             return
         self.status.phase = "uploading"
         from links.mavlink.link import upload_and_verify
-        from planner.plan.mission import build_mission, parse_plan
+        from planner.plan.document import parse_plan
+        from planner.plan.mission import build_mission
 
         uav = parse_plan(doc).uav(self.me)
         position = await asyncio.to_thread(self.vehicle.position, self.options.join_timeout_s)
