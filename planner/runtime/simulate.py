@@ -20,20 +20,24 @@ from planner.assemble import Overrides, build_epoch
 from planner.core import agreement as ag
 from planner.core import dsspa, graphs
 from planner.core.objectives import Problem
+from planner.core.status import Status
 from planner.scenario import Scenario
 
-SUCCESS = 0
-"""Every surviving node committed the same plan."""
-NOT_COMMITTED = 1
-"""``max_rounds`` was reached before every surviving node committed."""
-CONFLICT = 2
-"""Two nodes committed different plans (never expected; reported, not hidden)."""
 
-_MESSAGES = {
-    SUCCESS: "every surviving node committed the same plan",
-    NOT_COMMITTED: "round limit reached before every surviving node committed",
-    CONFLICT: "nodes committed different plans",
-}
+class SimulationStatus(Status):
+    """Status codes of :class:`SimulationResult`."""
+
+    SUCCESS = 0, "every surviving node committed the same plan", True
+    """Every surviving node committed the same plan."""
+    NOT_COMMITTED = 1, "round limit reached before every surviving node committed", False
+    """``max_rounds`` was reached before every surviving node committed."""
+    CONFLICT = 2, "nodes committed different plans", False
+    """Two nodes committed different plans (never expected; reported, not hidden)."""
+
+
+SUCCESS = SimulationStatus.SUCCESS
+NOT_COMMITTED = SimulationStatus.NOT_COMMITTED
+CONFLICT = SimulationStatus.CONFLICT
 
 
 @dataclass(frozen=True)
@@ -101,7 +105,7 @@ class SimulationResult:
 
     @property
     def converged(self) -> bool:
-        return self.status == SUCCESS
+        return SimulationStatus(self.status).success
 
 
 Progress = Callable[[int, int, int, float], None]
@@ -247,7 +251,7 @@ def simulate(
         )
     return SimulationResult(
         status=status,
-        message=_MESSAGES[status],
+        message=status.message,
         rounds=rounds,
         x=x,
         plan=plan,

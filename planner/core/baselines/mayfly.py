@@ -24,18 +24,138 @@ Two populations of equal size, males x_i and females y_i, with velocities. Per i
 Defaults follow the authors' reference code (g = 0.8, a1 = 1, a2 = a3 = 1.5, β = 2,
 dance = 5, fl = 1, dance_damp = 0.8, fl_damp = 0.99, v_max = 0.1 span). The distances
 r in the attraction terms are measured in box-normalised coordinates ((x − lower) / span),
-so that β = 2 keeps its meaning whatever the units. Termination follows
-:mod:`planner.core.baselines.pso`.
+so that β = 2 keeps its meaning whatever the units. Termination, the budget and the
+first population (the males) follow :mod:`planner.core.baselines.common`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from planner.core.baselines.pso import Box, SwarmResult, _Budget, _initial, _Stopper, problem_box
+from planner.core.baselines.common import (
+    Box,
+    Budget,
+    Projection,
+    Stopping,
+    SwarmResult,
+    problem_box,
+    start,
+)
+
+
+@dataclass
+class _Flight:
+    """The constants of one run's moves (see the module doc)."""
+
+    box: Box
+    project: Projection
+    budget: Budget
+    rng: np.random.Generator
+    a1: float
+    a2: float
+    a3: float
+    beta: float
+    vmax: np.ndarray
+
+    def dist2(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Squared distance in box-normalised coordinates, over the last axis."""
+        span = np.where(self.box.span > 0, self.box.span, 1.0)
+        return np.sum((self.box.diff(a, b) / span) ** 2, axis=-1)
+
+    def move(self, pop: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Clip the velocities, move, project and evaluate: (vel, pop, cost)."""
+        vel = np.clip(vel, -self.vmax, self.vmax)
+        pop = np.array([self.project(p) for p in pop + vel])
+        return vel, pop, self.budget.evaluate(pop)
+
+
+@dataclass
+class _Mayflies:
+    """Both populations ``(n, d)`` with velocities, costs ``(n,)`` and the males' bests."""
+
+    males: np.ndarray
+    vm: np.ndarray
+    cm: np.ndarray
+    pbest: np.ndarray
+    pcost: np.ndarray
+    females: np.ndarray
+    vf: np.ndarray
+    cf: np.ndarray
+
+    @classmethod
+    def hatch(cls, males: np.ndarray, females: np.ndarray, budget: Budget) -> _Mayflies:
+        """Both populations at rest, evaluated (the males first)."""
+        cm, cf = budget.evaluate(males), budget.evaluate(females)
+        vm, vf = np.zeros_like(males), np.zeros_like(females)
+        return cls(males, vm, cm, males.copy(), cm.copy(), females, vf, cf)
+
+    def fly_females(self, fl: _Flight, g: float, flight: float) -> None:
+        """Females move toward the male of their rank if he is better, else at random."""
+        n, d = self.females.shape
+        u = fl.rng.random((n, d)) * 2.0 - 1.0
+        dist2 = fl.dist2(self.males, self.females)
+        attract = fl.a3 * np.exp(-fl.beta * dist2)[:, None] * fl.box.diff(self.males, self.females)
+        worse = (self.cf > self.cm)[:, None]
+        vf = np.where(worse, g * self.vf + attract, g * self.vf + flight * u * fl.box.span)
+        self.vf, self.females, self.cf = fl.move(self.females, vf)
+
+    def fly_males(
+        self, fl: _Flight, g: float, dance: float, gbest: np.ndarray, gcost: float
+    ) -> None:
+        """Males move toward their bests and ``gbest`` (the best before this iteration)."""
+        n, d = self.males.shape
+        u = fl.rng.random((n, d)) * 2.0 - 1.0
+        box, x = fl.box, self.males
+        to_p = fl.a1 * np.exp(-fl.beta * fl.dist2(self.pbest, x))[:, None] * box.diff(self.pbest, x)
+        to_g = fl.a2 * np.exp(-fl.beta * fl.dist2(gbest, x))[:, None] * box.diff(gbest, x)
+        dancing = (self.cm <= gcost)[:, None]
+        vm = np.where(dancing, g * self.vm + dance * u * box.span, g * self.vm + to_p + to_g)
+        self.vm, self.males, self.cm = fl.move(self.males, vm)
+        better = self.cm < self.pcost
+        self.pbest[better], self.pcost[better] = self.males[better], self.cm[better]
+
+    def rank(self) -> None:
+        """Sort both populations by cost (stable)."""
+        om, of = np.argsort(self.cm, kind="stable"), np.argsort(self.cf, kind="stable")
+        self.males, self.vm, self.cm = self.males[om], self.vm[om], self.cm[om]
+        self.pbest, self.pcost = self.pbest[om], self.pcost[om]
+        self.females, self.vf, self.cf = self.females[of], self.vf[of], self.cf[of]
+
+    def adopt(self, kids: np.ndarray, kid_cost: np.ndarray) -> None:
+        """Half the offspring join the males, half the females; each keeps its best n."""
+        n, half = len(self.males), len(kids) // 2
+        self.males, self.cm, self.vm, self.pbest, self.pcost = _merge(
+            self.males, self.cm, self.vm, self.pbest, self.pcost, kids[:half], kid_cost[:half], n
+        )
+        self.females, self.cf, self.vf, _, _ = _merge(
+            self.females, self.cf, self.vf, self.females, self.cf, kids[half:], kid_cost[half:], n
+        )
+
+
+def _offspring(
+    fl: _Flight, flies: _Mayflies, pairs: int, mutants: int, mutation_rate: float
+) -> np.ndarray:
+    """Crossover of the ``pairs`` best couples, then ``mutants`` mutated copies ``(m, d)``."""
+    d = flies.males.shape[1]
+    kids = []
+    for k in range(pairs):
+        lam = fl.rng.random(d)
+        diff = fl.box.diff(flies.females[k], flies.males[k])
+        kids.append(fl.project(flies.males[k] + (1.0 - lam) * diff))  # L x + (1 − L) y
+        kids.append(fl.project(flies.males[k] + lam * diff))  # L y + (1 − L) x
+    kid_arr = np.array(kids)
+    n_genes = max(1, int(np.ceil(mutation_rate * d)))
+    for _ in range(mutants):
+        k = int(fl.rng.integers(len(kid_arr)))
+        genes = fl.rng.choice(d, size=n_genes, replace=False)
+        mutant = kid_arr[k].copy()
+        mutant[genes] += 0.1 * fl.box.span[genes] * fl.rng.standard_normal(n_genes)
+        kid_arr = np.vstack([kid_arr, fl.project(mutant)])
+    return kid_arr
 
 
 def minimize_mayfly(
@@ -43,7 +163,7 @@ def minimize_mayfly(
     box: Box,
     /,
     *,
-    project: Callable[[np.ndarray], np.ndarray] | None = None,
+    project: Projection | None = None,
     x0: np.ndarray | Sequence[np.ndarray] | None = None,
     population: int = 20,
     offspring: int = 20,
@@ -74,92 +194,29 @@ def minimize_mayfly(
     """
     if population < 1 or offspring < 0 or offspring % 2:
         raise ValueError("population must be ≥ 1 and offspring an even number ≥ 0")
-    rng = np.random.default_rng(seed)
-    proj = project or box.clip
-    budget = _Budget(fun)
-    stop = _Stopper(
-        max_iterations=max_iterations,
-        max_evaluations=max_evaluations,
-        ftol=ftol,
-        patience=patience,
-        target_cost=target_cost,
-    )
-    d = len(box.lower)
-    span = np.where(box.span > 0, box.span, 1.0)
-    vmax = velocity_clamp * box.span
-
-    def norm_dist2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return np.sum((box.diff(a, b) / span) ** 2, axis=-1)
-
-    def evaluate(pop: np.ndarray) -> np.ndarray:
-        return np.array([budget(p) for p in pop])
-
-    males = np.array([proj(p) for p in _initial(box, rng, population, x0)])
-    females = np.array([proj(p) for p in box.sample(rng, population)])
-    vm = np.zeros((population, d))
-    vf = np.zeros((population, d))
-    cm, cf = evaluate(males), evaluate(females)
-    pbest, pcost = males.copy(), cm.copy()
-    g, dnc, fl = gravity, dance, flight
-    status = stop.record(budget.best_cost, budget.evaluations)
+    stopping = Stopping(max_iterations, max_evaluations, ftol, patience, target_cost)
+    run = start(fun, box, population, project=project, x0=x0, seed=seed, stopping=stopping)
+    budget = run.budget
+    fl = _Flight(box, run.project, budget, run.rng, a1, a2, a3, beta, velocity_clamp * box.span)
+    females = np.array([run.project(p) for p in box.sample(run.rng, population)])
+    flies = _Mayflies.hatch(run.population, females, budget)
+    g, dnc, flt = gravity, dance, flight
+    status = run.stopper.record(budget.best_cost, budget.evaluations)
     while status is None:
         gbest, gcost = budget.best_x, budget.best_cost
         assert gbest is not None
-        # females
-        u = rng.random((population, d)) * 2.0 - 1.0
-        attract = (
-            a3 * np.exp(-beta * norm_dist2(males, females))[:, None] * box.diff(males, females)
-        )
-        worse = (cf > cm)[:, None]
-        vf = np.where(worse, g * vf + attract, g * vf + fl * u * box.span)
-        vf = np.clip(vf, -vmax, vmax)
-        females = np.array([proj(p) for p in females + vf])
-        cf = evaluate(females)
-        # males
-        u = rng.random((population, d)) * 2.0 - 1.0
-        to_p = a1 * np.exp(-beta * norm_dist2(pbest, males))[:, None] * box.diff(pbest, males)
-        to_g = a2 * np.exp(-beta * norm_dist2(gbest, males))[:, None] * box.diff(gbest, males)
-        dancing = (cm <= gcost)[:, None]
-        vm = np.where(dancing, g * vm + dnc * u * box.span, g * vm + to_p + to_g)
-        vm = np.clip(vm, -vmax, vmax)
-        males = np.array([proj(p) for p in males + vm])
-        cm = evaluate(males)
-        better = cm < pcost
-        pbest[better], pcost[better] = males[better], cm[better]
-        # rank both populations and mate
-        om, of = np.argsort(cm, kind="stable"), np.argsort(cf, kind="stable")
-        males, vm, cm, pbest, pcost = males[om], vm[om], cm[om], pbest[om], pcost[om]
-        females, vf, cf = females[of], vf[of], cf[of]
+        flies.fly_females(fl, g, flt)
+        flies.fly_males(fl, g, dnc, gbest, gcost)
+        flies.rank()
         pairs = min(offspring // 2, population)
-        kids = []
-        for k in range(pairs):
-            lam = rng.random(d)
-            diff = box.diff(females[k], males[k])
-            kids.append(proj(males[k] + (1.0 - lam) * diff))  # L x + (1 − L) y
-            kids.append(proj(males[k] + lam * diff))  # L y + (1 − L) x
-        if kids:
-            kid_arr = np.array(kids)
-            n_genes = max(1, int(np.ceil(mutation_rate * d)))
-            for _ in range(mutants):
-                k = int(rng.integers(len(kid_arr)))
-                genes = rng.choice(d, size=n_genes, replace=False)
-                mutant = kid_arr[k].copy()
-                mutant[genes] += 0.1 * box.span[genes] * rng.standard_normal(n_genes)
-                kid_arr = np.vstack([kid_arr, proj(mutant)])
-            ck = evaluate(kid_arr)
-            half = len(kid_arr) // 2
-            # offspring join the populations; each keeps its best `population` members
-            males, cm, vm, pbest, pcost = _merge(
-                males, cm, vm, pbest, pcost, kid_arr[:half], ck[:half], population
-            )
-            females, cf, vf, _, _ = _merge(
-                females, cf, vf, females, cf, kid_arr[half:], ck[half:], population
-            )
+        if pairs:
+            kids = _offspring(fl, flies, pairs, mutants, mutation_rate)
+            flies.adopt(kids, budget.evaluate(kids))
         dnc *= dance_damp
-        fl *= flight_damp
+        flt *= flight_damp
         g *= gravity_damp
-        status = stop.record(budget.best_cost, budget.evaluations)
-    return stop.result(budget, status)
+        status = run.stopper.record(budget.best_cost, budget.evaluations)
+    return run.stopper.result(budget, status)
 
 
 def _merge(

@@ -39,20 +39,23 @@ from scipy.optimize import minimize, minimize_scalar
 from scipy.stats import qmc
 
 from planner.core.formation import wrap_angle
+from planner.core.status import Status
 
-# status codes of ReferenceResult
-SUCCESS = 0
-"""The best local solve met its tolerance (or the exact 1-D scan was used)."""
-ITERATION_LIMIT = 1
-"""The best local solve stopped at its iteration limit."""
-NO_FINITE_START = 2
-"""No starting point had a finite cost."""
 
-_MESSAGES = {
-    SUCCESS: "converged",
-    ITERATION_LIMIT: "best local solve stopped at its iteration limit",
-    NO_FINITE_START: "no starting point had a finite cost",
-}
+class ReferenceStatus(Status):
+    """Status codes of :class:`ReferenceResult`."""
+
+    SUCCESS = 0, "converged", True
+    """The best local solve met its tolerance (or the exact 1-D scan was used)."""
+    ITERATION_LIMIT = 1, "best local solve stopped at its iteration limit", False
+    """The best local solve stopped at its iteration limit."""
+    NO_FINITE_START = 2, "no starting point had a finite cost", False
+    """No starting point had a finite cost."""
+
+
+SUCCESS = ReferenceStatus.SUCCESS
+ITERATION_LIMIT = ReferenceStatus.ITERATION_LIMIT
+NO_FINITE_START = ReferenceStatus.NO_FINITE_START
 
 
 @dataclass(frozen=True)
@@ -64,7 +67,8 @@ class ReferenceResult:
         cost: global cost F(x).
         gdop_m: network GDOP of x in metres.
         evaluations: cost evaluations (grid, starts and local solves; a gradient counts one).
-        status: :data:`SUCCESS`, :data:`ITERATION_LIMIT` or :data:`NO_FINITE_START`.
+        status: a :class:`ReferenceStatus` (:data:`SUCCESS`, :data:`ITERATION_LIMIT` or
+            :data:`NO_FINITE_START`).
         message: status in words, with the number of starts.
         starts: number of local solves run.
         start_costs: end cost of every local solve, ascending.
@@ -83,7 +87,7 @@ class ReferenceResult:
 
     @property
     def success(self) -> bool:
-        return self.status == SUCCESS
+        return ReferenceStatus(self.status).success
 
 
 class _Counted:
@@ -205,6 +209,32 @@ def solve_reference(
         status = SUCCESS if math.isfinite(c) else NO_FINITE_START
         return _result(problem, x, c, counted, status, 1, (c,))
 
+    candidates = _candidates(counted, extra, seed, starts, grid_points, grid_max_dim, grid_starts)
+    opts = {"maxiter": max_iterations, "gtol": gtol, "ftol": ftol}
+    ends = _local_solves(counted, candidates, opts)
+    if not ends:
+        x = counted.to_x(candidates[0])
+        return _result(problem, x, math.inf, counted, NO_FINITE_START, 0, ())
+    ends.sort(key=lambda e: e[0])
+    best_c, best_z, ok = ends[0]
+    polish = _lbfgsb(counted, best_z, opts)
+    if float(polish.fun) <= best_c:
+        best_c, best_z, ok = float(polish.fun), np.asarray(polish.x, float), polish.status != 1
+    x = counted.to_x(best_z)
+    status = SUCCESS if ok else ITERATION_LIMIT
+    return _result(problem, x, best_c, counted, status, len(ends), tuple(e[0] for e in ends))
+
+
+def _candidates(
+    counted: _Counted,
+    extra: list[np.ndarray],
+    seed: int,
+    starts: int,
+    grid_points: int,
+    grid_max_dim: int,
+    grid_starts: int,
+) -> list[np.ndarray]:
+    """Starting points in z: best grid points, the two corners, Sobol points, ``extra``."""
     candidates: list[np.ndarray] = []
     if counted.dim <= grid_max_dim:
         zg, cg = _grid(counted, grid_points)
@@ -221,31 +251,28 @@ def solve_reference(
         pts = sob.random(1 << max(0, math.ceil(math.log2(starts))))[:starts]
         pts[:, counted.layers :] = (pts[:, counted.layers :] * 2.0 - 1.0) * math.pi
         candidates += list(pts)
-    candidates += [counted.to_z(v) for v in extra]
+    return candidates + [counted.to_z(v) for v in extra]
 
+
+def _lbfgsb(counted: _Counted, z0: np.ndarray, opts: dict[str, float]) -> Any:
+    """One L-BFGS-B solve from ``z0`` (radii in [0, 1], rotations free)."""
     bounds = [(0.0, 1.0)] * counted.layers + [(None, None)] * len(counted.free_phi)
-    opts = {"maxiter": max_iterations, "gtol": gtol, "ftol": ftol}
+    return minimize(
+        counted.cost_and_grad, z0, jac=True, method="L-BFGS-B", bounds=bounds, options=opts
+    )
+
+
+def _local_solves(
+    counted: _Counted, candidates: list[np.ndarray], opts: dict[str, float]
+) -> list[tuple[float, np.ndarray, bool]]:
+    """(end cost, end z, tolerance met) of a local solve from every finite candidate."""
     ends: list[tuple[float, np.ndarray, bool]] = []
     for z0 in candidates:
         if not math.isfinite(counted.cost(z0)):
             continue
-        res = minimize(
-            counted.cost_and_grad, z0, jac=True, method="L-BFGS-B", bounds=bounds, options=opts
-        )
+        res = _lbfgsb(counted, z0, opts)
         ends.append((float(res.fun), np.asarray(res.x, float), bool(res.status != 1)))
-    if not ends:
-        x = counted.to_x(candidates[0])
-        return _result(problem, x, math.inf, counted, NO_FINITE_START, 0, ())
-    ends.sort(key=lambda e: e[0])
-    best_c, best_z, ok = ends[0]
-    polish = minimize(
-        counted.cost_and_grad, best_z, jac=True, method="L-BFGS-B", bounds=bounds, options=opts
-    )
-    if float(polish.fun) <= best_c:
-        best_c, best_z, ok = float(polish.fun), np.asarray(polish.x, float), polish.status != 1
-    x = counted.to_x(best_z)
-    status = SUCCESS if ok else ITERATION_LIMIT
-    return _result(problem, x, best_c, counted, status, len(ends), tuple(e[0] for e in ends))
+    return ends
 
 
 def _result(
@@ -253,7 +280,7 @@ def _result(
     x: np.ndarray,
     cost: float,
     counted: _Counted,
-    status: int,
+    status: ReferenceStatus,
     n_starts: int,
     start_costs: tuple[float, ...],
 ) -> ReferenceResult:
@@ -267,7 +294,7 @@ def _result(
         gdop_m=gdop,
         evaluations=counted.evaluations,
         status=status,
-        message=f"{_MESSAGES[status]} ({n_starts} local solves)",
+        message=f"{status.message} ({n_starts} local solves)",
         starts=n_starts,
         start_costs=tuple(sorted(start_costs)),
         symmetric=counted.symmetric,
