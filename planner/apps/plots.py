@@ -16,20 +16,12 @@ from typing import Any
 
 import numpy as np
 
+from planner.apps.drawing import pyplot, save, uav_legend
 from planner.core.frames import layer_basis
 
 
-def _pyplot() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _colours(n: int) -> list[Any]:
-    plt = _pyplot()
+    plt = pyplot()
     cmap = plt.get_cmap("viridis")
     return [cmap(0.15 + 0.7 * q / max(1, n - 1)) for q in range(n)]
 
@@ -49,7 +41,7 @@ def _title(plan: dict[str, Any]) -> str:
 
 def plot_formation_3d(plan: dict[str, Any], path: Path, *, dpi: int = 90) -> Path:
     """3-D view of the plan's UAV slots, rings and lines of sight (ENU, km)."""
-    plt = _pyplot()
+    plt = pyplot()
     target = np.array(plan["target_enu_m"]) / 1e3
     axis = plan["layer_axis"]
     basis = layer_basis(axis if isinstance(axis, str) else tuple(axis))
@@ -74,17 +66,14 @@ def plot_formation_3d(plan: dict[str, Any], path: Path, *, dpi: int = 90) -> Pat
     ax.set_zlabel("Up [km]")
     ax.legend(fontsize=7, loc="upper left")
     ax.set_title(_title(plan), fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return save(fig, path, dpi=dpi)
 
 
 def plot_formation_top(
     plan: dict[str, Any], path: Path, *, min_separation_m: float | None = None, dpi: int = 90
 ) -> Path:
     """The plan seen along the layer axis: in-plane coordinates about the target (m)."""
-    plt = _pyplot()
+    plt = pyplot()
     axis = plan["layer_axis"]
     basis = layer_basis(axis if isinstance(axis, str) else tuple(axis))
     target = np.array(plan["target_enu_m"])
@@ -119,10 +108,7 @@ def plot_formation_top(
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     ax.set_title(f"view along the layer axis ({axis})\n" + _title(plan), fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return save(fig, path, dpi=dpi)
 
 
 def plot_consensus(
@@ -135,7 +121,7 @@ def plot_consensus(
 
     ``history`` rows are (node, round, local cost, global cost, disagreement).
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(7.0, 8.0), sharex=True)
     nodes = sorted({h[0] for h in history})
     for node in nodes:
@@ -150,12 +136,8 @@ def plot_consensus(
     ax3.set_ylabel("disagreement")
     ax3.set_yscale("log")
     ax3.set_xlabel("round")
-    if len(nodes) <= 10:
-        ax1.legend(fontsize=6, ncol=2)
+    uav_legend(ax1, ax1, len(nodes), most=10, fontsize=6, ncol=2)
     ax1.set_title("consensus as seen by the ground station", fontsize=9)
     for ax in (ax1, ax2, ax3):
         ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return save(fig, path, dpi=dpi)
