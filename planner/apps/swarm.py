@@ -1,37 +1,33 @@
 """The local formation demo: one node process and one mock vehicle per UAV, on loopback.
 
-:func:`run_swarm` starts, for every UAV of a scenario, a ``parallax mock-vehicle``
-process (MAVLink 2 over UDP on 127.0.0.1, ArduPilot and PX4 personas alternating by
-default) and a ``parallax node`` process (its own Zenoh peer session on 127.0.0.1; the
-first node is the others' seed, gossip completes the mesh). A ground-station observer
-(:mod:`planner.runtime.groundstation`) watches the status messages until every node has uploaded
-and verified its mission, or failed, or the timeout passes. Then every process it started
-is stopped by its PID (SIGTERM, then SIGKILL after a grace period) and the nodes' stored
-plans are compared: the demo succeeds only if every node committed the same plan and every
-vehicle's mission was read back and matched.
+:func:`run_swarm` starts the children (:mod:`planner.apps.processes`), watches the nodes'
+status messages through a ground-station observer (:mod:`planner.runtime.groundstation`)
+until every mission is verified or failed or the timeout passes, stops every child by its
+PID and judges what they left behind (:mod:`planner.apps.swarm_result`). What the demo
+prints is here: the live lines go to ``show``, the summary is :func:`describe`.
 """
 
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import re
-import signal
-import subprocess
 import sys
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from links.ports import free_loopback_port
+from planner.apps.processes import ChildProcess
+from planner.apps.swarm_result import SwarmResult, persona, summarise
 from planner.core.frames import enu_to_geodetic
 from planner.errors import PlannerError
 from planner.runtime.groundstation import Observer, observer_config
 from planner.scenario import Scenario, load_scenario
+
+__all__ = ["ChildProcess", "SwarmOptions", "SwarmResult", "describe", "run_swarm"]
 
 _LISTENING = re.compile(r"listening on (\S+) \(connect with (\S+)\)")
 MAX_SYSID = 255
@@ -53,103 +49,33 @@ class SwarmOptions:
     position_source: str = "scenario"
 
 
-@dataclass
-class SwarmResult:
-    ok: bool
-    message: str
-    plan: dict[str, Any] | None
-    vehicles: list[dict[str, Any]]
-    timings: dict[str, float | None]
-    traffic: dict[str, float | None]
+@dataclass(frozen=True)
+class _Launch:
+    """What every child of one demo run is started with."""
+
+    scenario: Scenario
+    scenario_path: Path
+    options: SwarmOptions
     workdir: Path
-    statuses: dict[int, dict[str, Any]] = field(default_factory=dict)
+    state_dir: Path
+    key: bytes | None
+    key_file: Path | None
+    env: dict[str, str]
+    py: tuple[str, ...] = (sys.executable, "-m", "planner.cli")
 
-    def to_json(self) -> dict[str, Any]:
-        doc: dict[str, Any] = dict(self.plan or {})
-        doc.update(
-            {
-                "ok": self.ok,
-                "message": self.message,
-                "vehicles": self.vehicles,
-                "timings": self.timings,
-                "traffic": self.traffic,
-                "workdir": str(self.workdir),
-            }
-        )
-        return doc
+    def start(self, name: str, cmd: list[str]) -> ChildProcess:
+        log = self.workdir / "logs" / f"{name}.log"
+        return ChildProcess(name, [*self.py, *cmd], log, self.env)
 
 
-class ChildProcess:
-    """A child process this demo started, stopped only through its own PID."""
-
-    def __init__(self, name: str, cmd: list[str], log_path: Path, env: dict[str, str]) -> None:
-        self.name = name
-        self.log_path = log_path
-        self._log = log_path.open("w", encoding="utf-8")
-        self.popen = subprocess.Popen(
-            cmd,
-            stdout=subprocess.PIPE,
-            stderr=self._log,
-            stdin=subprocess.DEVNULL,
-            text=True,
-            env=env,
-        )
-
-    @property
-    def pid(self) -> int:
-        return self.popen.pid
-
-    def readline(self, timeout: float) -> str | None:
-        """First stdout line within ``timeout`` s (used for the mock's address)."""
-        import selectors
-
-        assert self.popen.stdout is not None
-        sel = selectors.DefaultSelector()
-        sel.register(self.popen.stdout, selectors.EVENT_READ)
-        try:
-            if sel.select(timeout):
-                return self.popen.stdout.readline()
-            return None
-        finally:
-            sel.close()
-
-    def stop(self, grace: float) -> int | None:
-        if self.popen.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(self.pid, signal.SIGTERM)
-            try:
-                self.popen.wait(grace)
-            except subprocess.TimeoutExpired:
-                with contextlib.suppress(ProcessLookupError):
-                    os.kill(self.pid, signal.SIGKILL)
-                self.popen.wait(5.0)
-        self._log.close()
-        if self.popen.stdout is not None:
-            self.popen.stdout.close()
-        return self.popen.returncode
-
-    def kill(self) -> None:
-        with contextlib.suppress(ProcessLookupError):
-            os.kill(self.pid, signal.SIGKILL)
-
-
-def _persona(option: str, uav_id: int) -> str:
-    if option == "mixed":
-        return "ardupilot" if uav_id % 2 else "px4"
-    return option
-
-
-def run_swarm(
-    scenario_path: Path, options: SwarmOptions, *, show: Callable[[str], None] = print
-) -> SwarmResult:
-    """Run the demo; see the module docstring. Never leaves a child process behind."""
+def _launch(scenario_path: Path, options: SwarmOptions) -> _Launch:
+    """Check the scenario's ids, make the work directory and the key file (if any)."""
     scenario = load_scenario(scenario_path)
     for uid in scenario.uav_ids:
         if not 1 <= uid <= MAX_SYSID:
             raise PlannerError(f"UAV id {uid} cannot be a MAVLink system id (1..{MAX_SYSID})")
     workdir = options.workdir or Path(tempfile.mkdtemp(prefix=f"parallax-{scenario.name}-"))
     (workdir / "logs").mkdir(parents=True, exist_ok=True)
-    state_dir = workdir / "state"
     key_file = None
     key = None
     if options.key_hex:
@@ -159,114 +85,77 @@ def run_swarm(
         key_file.chmod(0o600)
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     env.pop("PARALLAX_MISSION_KEY", None)
-    py = [sys.executable, "-m", "planner.cli"]
+    return _Launch(scenario, scenario_path, options, workdir, workdir / "state", key, key_file, env)
+
+
+def run_swarm(
+    scenario_path: Path, options: SwarmOptions, *, show: Callable[[str], None] = print
+) -> SwarmResult:
+    """Run the demo; see the module docstring. Never leaves a child process behind."""
+    run = _launch(scenario_path, options)
+    scenario = run.scenario
     mocks: dict[int, ChildProcess] = {}
     nodes: dict[int, ChildProcess] = {}
     observer_bus = None
     t_start = time.monotonic()
     try:
         show(f"starting {len(scenario.uav_ids)} mock vehicles")
-        urls = _start_mocks(scenario, options, py, env, workdir, mocks)
+        urls = _start_mocks(run, mocks)
         ports = {uid: free_loopback_port() for uid in scenario.uav_ids}
-        seed_id = min(scenario.uav_ids)
-        seed_ep = f"tcp/127.0.0.1:{ports[seed_id]}"
+        seed_ep = f"tcp/127.0.0.1:{ports[min(scenario.uav_ids)]}"
         show(f"starting {len(scenario.uav_ids)} planner nodes (Zenoh seed {seed_ep})")
-        for uid in scenario.uav_ids:
-            cmd = [
-                *py,
-                "node",
-                "--scenario",
-                str(scenario_path),
-                "--id",
-                str(uid),
-                "--listen",
-                f"tcp/127.0.0.1:{ports[uid]}",
-                "--vehicle",
-                urls[uid],
-                "--backend",
-                options.backend,
-                "--state-dir",
-                str(state_dir),
-                "--round-timeout",
-                str(options.round_timeout_s),
-                "--position",
-                options.position_source,
-                "--join-timeout",
-                str(max(30.0, options.timeout_s / 2)),
-            ]
-            if uid != seed_id:
-                cmd += ["--connect", seed_ep]
-            for flag, value in (
-                ("--objective", options.objective),
-                ("--link-loss", options.link_loss),
-                ("--seed", options.seed),
-            ):
-                if value is not None:
-                    cmd += [flag, str(value)]
-            if key_file is not None:
-                cmd += ["--key-file", str(key_file)]
-            nodes[uid] = ChildProcess(f"node{uid}", cmd, workdir / "logs" / f"node{uid}.log", env)
+        _start_nodes(run, urls, ports, nodes)
         from links.mesh.zenoh_bus import ZenohBus, zenoh_config
 
         # every node's endpoint: the ground station joins through whichever is up first
         # (Zenoh retries an endpoint that is not listening yet with a growing back-off)
         endpoints = [f"tcp/127.0.0.1:{ports[uid]}" for uid in scenario.uav_ids]
-        observer_bus = ZenohBus(observer_config(scenario, key), zenoh_config(connect=endpoints))
+        observer_bus = ZenohBus(observer_config(scenario, run.key), zenoh_config(connect=endpoints))
         obs = Observer(scenario, observer_bus)
         finished = _watch(scenario, obs, nodes, options, show)
         statuses = dict(obs.statuses)
-        if options.linger_s > 0:
-            show(
-                f"formation stays up for {options.linger_s:g} s (Zenoh seed {seed_ep}); "
-                "Ctrl-C ends it"
-            )
-            with contextlib.suppress(KeyboardInterrupt):
-                end = time.monotonic() + options.linger_s
-                while time.monotonic() < end:
-                    obs.poll(0.5)
+        _linger(obs, options, seed_ep, show)
     finally:
         if observer_bus is not None:
             observer_bus.close()
         exit_codes = {uid: p.stop(10.0) for uid, p in nodes.items()}
         for p in mocks.values():
             p.stop(5.0)
-    return _result(
-        scenario,
-        options,
-        statuses,
-        exit_codes,
-        finished,
-        workdir,
-        state_dir,
-        urls,
-        time.monotonic() - t_start,
+    wall_s = time.monotonic() - t_start
+    return summarise(
+        scenario, options, statuses, exit_codes, finished, run.workdir, run.state_dir, urls, wall_s
     )
 
 
-def _start_mocks(
-    scenario: Scenario,
-    options: SwarmOptions,
-    py: list[str],
-    env: dict[str, str],
-    workdir: Path,
-    mocks: dict[int, ChildProcess],
-) -> dict[int, str]:
+def _linger(obs: Observer, options: SwarmOptions, seed_ep: str, show: Callable[[str], None]):
+    """Keep watching for ``options.linger_s`` s (for a preview); Ctrl-C ends it."""
+    if options.linger_s <= 0:
+        return
+    show(f"formation stays up for {options.linger_s:g} s (Zenoh seed {seed_ep}); Ctrl-C ends it")
+    with contextlib.suppress(KeyboardInterrupt):
+        end = time.monotonic() + options.linger_s
+        while time.monotonic() < end:
+            obs.poll(0.5)
+
+
+def _start_mocks(run: _Launch, mocks: dict[int, ChildProcess]) -> dict[int, str]:
+    """A mock vehicle per UAV at its start position; returns each one's MAVLink URL."""
+    scenario = run.scenario
     for u in scenario.uavs:
         lat, lon, _ = enu_to_geodetic(u.initial_enu_m, scenario.origin)
         home = f"{float(lat):.7f},{float(lon):.7f},{scenario.origin.alt_m:.2f}"
         cmd = [
-            *py,
             "mock-vehicle",
             "--listen",
             "udpin:127.0.0.1:0",
             "--sysid",
             str(u.id),
             "--autopilot",
-            _persona(options.autopilot, u.id),
+            persona(run.options.autopilot, u.id),
             "--home",
             home,
         ]
-        mocks[u.id] = ChildProcess(f"mock{u.id}", cmd, workdir / "logs" / f"mock{u.id}.log", env)
+        mocks[u.id] = run.start(f"mock{u.id}", cmd)
     urls: dict[int, str] = {}
     for uid, proc in mocks.items():
         line = proc.readline(60.0)
@@ -275,6 +164,52 @@ def _start_mocks(
             raise PlannerError(f"mock vehicle {uid} did not start (see {proc.log_path})")
         urls[uid] = m.group(2)
     return urls
+
+
+def _node_command(run: _Launch, uid: int, url: str, ports: dict[int, int]) -> list[str]:
+    """``parallax node`` for UAV ``uid``; the lowest id is the others' Zenoh seed."""
+    options = run.options
+    seed_id = min(run.scenario.uav_ids)
+    cmd = [
+        "node",
+        "--scenario",
+        str(run.scenario_path),
+        "--id",
+        str(uid),
+        "--listen",
+        f"tcp/127.0.0.1:{ports[uid]}",
+        "--vehicle",
+        url,
+        "--backend",
+        options.backend,
+        "--state-dir",
+        str(run.state_dir),
+        "--round-timeout",
+        str(options.round_timeout_s),
+        "--position",
+        options.position_source,
+        "--join-timeout",
+        str(max(30.0, options.timeout_s / 2)),
+    ]
+    if uid != seed_id:
+        cmd += ["--connect", f"tcp/127.0.0.1:{ports[seed_id]}"]
+    for flag, value in (
+        ("--objective", options.objective),
+        ("--link-loss", options.link_loss),
+        ("--seed", options.seed),
+    ):
+        if value is not None:
+            cmd += [flag, str(value)]
+    if run.key_file is not None:
+        cmd += ["--key-file", str(run.key_file)]
+    return cmd
+
+
+def _start_nodes(
+    run: _Launch, urls: dict[int, str], ports: dict[int, int], nodes: dict[int, ChildProcess]
+) -> None:
+    for uid in run.scenario.uav_ids:
+        nodes[uid] = run.start(f"node{uid}", _node_command(run, uid, urls[uid], ports))
 
 
 def _watch(
@@ -318,100 +253,6 @@ def _watch(
         show(o.summary_line())
 
     return obs.wait_until(done, options.timeout_s, every=1.0, show=tick)
-
-
-def _result(
-    scenario: Scenario,
-    options: SwarmOptions,
-    statuses: dict[int, dict[str, Any]],
-    exit_codes: dict[int, int | None],
-    finished: bool,
-    workdir: Path,
-    state_dir: Path,
-    urls: dict[int, str],
-    wall_s: float,
-) -> SwarmResult:
-    killed = {uid for uid, _ in options.kill}
-    plans: dict[int, dict[str, Any]] = {}
-    for uid in scenario.uav_ids:
-        path = state_dir / f"{scenario.name}-uav{uid}-plan.json"
-        if path.exists():
-            plans[uid] = json.loads(path.read_text(encoding="utf-8"))
-    vehicles = []
-    for uid in scenario.uav_ids:
-        s = statuses.get(uid, {})
-        vehicles.append(
-            {
-                "id": uid,
-                "vehicle": urls.get(uid),
-                "autopilot": _persona(options.autopilot, uid),
-                "backend": options.backend,
-                "phase": s.get("phase"),
-                "committed": bool(s.get("committed")),
-                "verified": s.get("verified") is True,
-                "error": s.get("error"),
-                "killed": uid in killed,
-                "exit_code": exit_codes.get(uid),
-                "rejected": s.get("rejected"),
-            }
-        )
-    survivors = [v for v in vehicles if not v["killed"]]
-    xs = {json.dumps(p["x"]) for uid, p in plans.items() if uid not in killed}
-    problems = []
-    if not finished:
-        problems.append(f"timed out after {options.timeout_s} s")
-    if len(xs) > 1:
-        problems.append(f"nodes committed {len(xs)} different plans")
-    missing = [v["id"] for v in survivors if v["id"] not in plans]
-    if missing:
-        problems.append(f"no stored plan from UAVs {missing}")
-    unverified = [v["id"] for v in survivors if not v["verified"]]
-    if unverified:
-        problems.append(f"missions not verified on UAVs {unverified}")
-    bad_exit = [v["id"] for v in survivors if v["exit_code"] not in (0, None)]
-    if bad_exit:
-        problems.append(f"nodes {bad_exit} exited with an error")
-    plan = next((p for uid, p in sorted(plans.items()) if uid not in killed), None)
-    joined = [s.get("joined_mono_s") for u, s in statuses.items() if u not in killed]
-    committed = [s.get("committed_mono_s") for u, s in statuses.items() if u not in killed]
-    t_joined = max(joined) if joined and None not in joined else None
-    t_committed = max(committed) if committed and None not in committed else None
-    rounds = [s.get("round", 0) for u, s in statuses.items() if u not in killed]
-    sent = [s.get("messages_sent", 0) for u, s in statuses.items() if u not in killed]
-    nbytes = [s.get("bytes_sent", 0) for u, s in statuses.items() if u not in killed]
-    per_round = [n / max(r, 1) for n, r in zip(sent, rounds, strict=True)]
-    bytes_round = [b / max(r, 1) for b, r in zip(nbytes, rounds, strict=True)]
-    recv = [
-        (s.get("received") or {}, max(s.get("round", 0), 1))
-        for u, s in statuses.items()
-        if u not in killed
-    ]
-    timings = {
-        "wall_s": wall_s,
-        "joined_to_committed_s": None
-        if t_joined is None or t_committed is None
-        else t_committed - t_joined,
-        "commit_rounds": max((s.get("commit_round", -1) for s in statuses.values()), default=-1),
-    }
-    traffic = {
-        "rounds": max(rounds, default=0),
-        "messages_per_node_per_round": _mean(per_round),
-        "bytes_per_node_per_round": _mean(bytes_round),
-        # everything that reached a node's session (Zenoh delivers every put to every
-        # peer; non-neighbours' consensus messages are dropped by key, unread)
-        "received_messages_per_node_per_round": _mean([r.get("messages", 0) / n for r, n in recv]),
-        "received_bytes_per_node_per_round": _mean([r.get("bytes", 0) / n for r, n in recv]),
-        "decoded_messages_per_node_per_round": _mean(
-            [(r.get("messages", 0) - r.get("filtered", 0)) / n for r, n in recv]
-        ),
-    }
-    ok = not problems
-    message = "every mission verified" if ok else "; ".join(problems)
-    return SwarmResult(ok, message, plan, vehicles, timings, traffic, workdir, statuses)
-
-
-def _mean(values: list[float]) -> float | None:
-    return sum(values) / len(values) if values else None
 
 
 def describe(result: SwarmResult) -> str:
