@@ -28,7 +28,6 @@ class SimulationStatus(Status):
     """Status codes of :class:`SimulationResult`."""
 
     SUCCESS = 0, "every surviving node committed the same plan", True
-    """Every surviving node committed the same plan."""
     NOT_COMMITTED = 1, "round limit reached before every surviving node committed", False
     """``max_rounds`` was reached before every surviving node committed."""
     CONFLICT = 2, "nodes committed different plans", False

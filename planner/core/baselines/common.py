@@ -28,11 +28,8 @@ class SwarmStatus(Status):
     CONVERGED = 0, "converged: best cost stalled within ftol for `patience` iterations", True
     """The best cost improved by less than ftol (relative) over ``patience`` iterations."""
     TARGET_REACHED = 1, "target cost reached", True
-    """The best cost reached ``target_cost``."""
     MAX_ITERATIONS = 2, "iteration limit reached", False
-    """The iteration limit was reached."""
     MAX_EVALUATIONS = 3, "evaluation budget spent", False
-    """The evaluation budget was spent."""
 
 
 CONVERGED = SwarmStatus.CONVERGED

@@ -48,9 +48,7 @@ class ReferenceStatus(Status):
     SUCCESS = 0, "converged", True
     """The best local solve met its tolerance (or the exact 1-D scan was used)."""
     ITERATION_LIMIT = 1, "best local solve stopped at its iteration limit", False
-    """The best local solve stopped at its iteration limit."""
     NO_FINITE_START = 2, "no starting point had a finite cost", False
-    """No starting point had a finite cost."""
 
 
 SUCCESS = ReferenceStatus.SUCCESS
