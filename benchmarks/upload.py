@@ -17,8 +17,8 @@ import time
 from links.mavlink.codec import dialect
 from links.mavlink.items import MissionItem
 from links.mavlink.mavsdk_backend import MavsdkVehicle
-from links.mavlink.mock_autopilot import MockConfig, Persona
-from links.mavlink.mock_vehicle import MockVehicle
+from links.mavlink.mock.config import MockConfig, Persona
+from links.mavlink.mock.endpoint import MockVehicle
 from links.mavlink.vehicle import PymavlinkVehicle
 
 M = dialect

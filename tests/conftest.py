@@ -10,8 +10,8 @@ from typing import Any
 import pymap3d
 import pytest
 
-from links.mavlink.mock_autopilot import MockConfig
-from links.mavlink.mock_vehicle import MockVehicle
+from links.mavlink.mock.config import MockConfig
+from links.mavlink.mock.endpoint import MockVehicle
 from links.mavlink.protocol import Timeouts
 
 # The PX4 SITL home: the origin and home of the hand-written plans.

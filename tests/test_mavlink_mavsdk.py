@@ -13,7 +13,7 @@ from links.mavlink.errors import MavlinkTimeoutError, MissionNackError
 from links.mavlink.items import MissionItem, compare_missions
 from links.mavlink.link import upload_and_verify
 from links.mavlink.mavsdk_backend import MavsdkVehicle
-from links.mavlink.mock_autopilot import Faults, Persona
+from links.mavlink.mock.config import Faults, Persona
 from links.mavlink.vehicle import PymavlinkVehicle
 
 M = dialect

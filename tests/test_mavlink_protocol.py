@@ -14,7 +14,8 @@ from links.mavlink.autopilots import Autopilot, from_wire, to_wire
 from links.mavlink.codec import codec, dialect
 from links.mavlink.errors import MavlinkTimeoutError, MissionNackError, MissionProtocolError
 from links.mavlink.items import MissionItem, compare_missions
-from links.mavlink.mock_autopilot import Faults, MockAutopilot, MockConfig, Persona
+from links.mavlink.mock.autopilot import MockAutopilot
+from links.mavlink.mock.config import Faults, MockConfig, Persona
 from links.mavlink.protocol import (
     DEFAULT_TIMEOUTS,
     DownloadTransfer,

@@ -17,7 +17,7 @@ from links.mavlink.errors import (
 )
 from links.mavlink.items import MissionItem
 from links.mavlink.link import upload_and_verify
-from links.mavlink.mock_autopilot import Faults, Persona
+from links.mavlink.mock.config import Faults, Persona
 from links.mavlink.vehicle import PymavlinkVehicle
 
 M = dialect
@@ -201,8 +201,8 @@ def test_mission_start_flies_to_the_loiter(mock_vehicle, fast) -> None:
 
 def test_vehicle_that_sends_to_a_listening_gcs(fast) -> None:
     """PX4 SITL's direction: the vehicle sends to UDP 14540+i, the GCS listens (udpin)."""
-    from links.mavlink.mock_autopilot import MockConfig
-    from links.mavlink.mock_vehicle import MockVehicle
+    from links.mavlink.mock.config import MockConfig
+    from links.mavlink.mock.endpoint import MockVehicle
 
     port = _free_udp_port()
     mock = MockVehicle(f"udpout:127.0.0.1:{port}", MockConfig(heartbeat_s=0.2)).start()

@@ -8,7 +8,8 @@ import time
 import pytest
 
 from links.mavlink.codec import dialect, mavutil
-from links.mavlink.mock_autopilot import Faults, MockAutopilot, MockConfig, Persona
+from links.mavlink.mock.autopilot import MockAutopilot
+from links.mavlink.mock.config import Faults, MockConfig, Persona
 
 M = dialect
 

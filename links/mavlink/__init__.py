@@ -12,6 +12,6 @@ Modules, one concern each:
 - ``vehicle`` — the pymavlink backend.
 - ``backends`` — choosing a backend per vehicle (``open_vehicle``).
 - ``mavsdk_backend`` — the MAVSDK-Python 4 backend (``mission_raw``).
-- ``mock_autopilot`` — the mock vehicle's behaviour and faults, no I/O.
-- ``mock_vehicle`` — the mock on a UDP or TCP socket.
+- ``mock`` — the mock vehicle (its own package): behaviour and faults with no I/O, on a
+  socket, or in memory.
 """

@@ -9,8 +9,8 @@ that the whole package speaks MAVLink 2 (MAVSDK and the ``mission_type`` field n
 
 :func:`codec` returns a ``MAVLink`` object with no file: it builds message objects
 (``codec().mission_count_encode(...)``) and parses bytes, but does no I/O, which keeps the
-protocol logic in :mod:`links.mavlink.protocol` and :mod:`links.mavlink.mock_autopilot`
-free of sockets.
+protocol logic in :mod:`links.mavlink.protocol` and :mod:`links.mavlink.mock` free of
+sockets.
 """
 
 from __future__ import annotations

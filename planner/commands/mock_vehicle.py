@@ -14,8 +14,8 @@ import threading
 
 from links.mavlink.codec import enum_value
 from links.mavlink.errors import MavlinkError
-from links.mavlink.mock_autopilot import Faults, MockConfig, Persona
-from links.mavlink.mock_vehicle import MockVehicle
+from links.mavlink.mock.config import Faults, MockConfig, Persona
+from links.mavlink.mock.endpoint import MockVehicle
 
 
 def _home(text: str) -> tuple[float, float, float]:

@@ -1,4 +1,4 @@
-"""The mock vehicle endpoint: :class:`~links.mavlink.mock_autopilot.MockAutopilot` on a
+"""The mock vehicle endpoint: :class:`~links.mavlink.mock.autopilot.MockAutopilot` on a
 real socket.
 
 It listens on a pymavlink URL (``udpin:127.0.0.1:14550`` or ``tcpin:127.0.0.1:5760``;
@@ -25,7 +25,8 @@ from typing import Any
 
 from links.mavlink.codec import dialect, mavutil
 from links.mavlink.errors import MavlinkConnectionError, UrlError
-from links.mavlink.mock_autopilot import MockAutopilot, MockConfig
+from links.mavlink.mock.autopilot import MockAutopilot
+from links.mavlink.mock.config import MockConfig
 from links.mavlink.urls import LinkUrl, parse_url
 
 _M = dialect
