@@ -107,13 +107,19 @@ class PymavlinkVehicle:
             raise MavlinkConnectionError(f"cannot open {link_url}: {exc}") from exc
         vehicle = cls(conn, VehicleInfo(0, 0, Autopilot.GENERIC), timeouts)
         try:
-            hb = vehicle._wait_heartbeat(target_system, heartbeat_timeout_s)
+            vehicle._identify(target_system, heartbeat_timeout_s, autopilot)
         except BaseException:
             vehicle.close()
             raise
-        family = autopilot or Autopilot.from_heartbeat(int(hb.autopilot))
-        vehicle.info = VehicleInfo(hb.get_srcSystem(), hb.get_srcComponent(), family)
         return vehicle
+
+    def _identify(
+        self, target_system: int | None, timeout_s: float, autopilot: Autopilot | None
+    ) -> None:
+        """Wait for the autopilot's heartbeat and fill :attr:`info` from it."""
+        hb = self._wait_heartbeat(target_system, timeout_s)
+        family = autopilot or Autopilot.from_heartbeat(int(hb.autopilot))
+        self.info = VehicleInfo(hb.get_srcSystem(), hb.get_srcComponent(), family)
 
     def close(self) -> None:
         """Close the connection. Idempotent."""
