@@ -9,7 +9,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -92,12 +91,12 @@ def test_nack_gives_non_zero_exit_naming_the_result(plan_file) -> None:
 
 
 def test_silent_vehicle_gives_timeout(plan_file) -> None:
+    """The flags reach the protocol's timers: 0.3 s count timeout x (2 retries + 1)."""
     with mock_process("--listen", "udpin:127.0.0.1:0", "--no-answer") as (url, _):
-        t0 = time.monotonic()
         r = upload(url, plan_file(), "--id", "1", "--retries", "2", *FAST)
     assert r.returncode == 1
-    assert "timed out" in r.stderr and "MISSION_REQUEST" in r.stderr
-    assert time.monotonic() - t0 < 15
+    assert "timed out after 0.90 s" in r.stderr and "MISSION_REQUEST" in r.stderr
+    assert "2 retries" in r.stderr
 
 
 def test_no_vehicle(plan_file) -> None:

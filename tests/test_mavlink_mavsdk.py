@@ -134,27 +134,25 @@ def test_mavsdk_backend_survives_thirty_percent_loss(mock_vehicle, fault) -> Non
 
 
 def test_mavsdk_backend_silent_vehicle_times_out(mock_vehicle) -> None:
-    import time
-
+    """MAVSDK's own timers end the upload (its clock cannot be injected; the time it takes
+    is MAVSDK's, so it is not asserted here)."""
     mock = mock_vehicle("udpin", faults=Faults(no_answer=True))
-    with MavsdkVehicle.connect(mock.mavsdk_url, heartbeat_timeout_s=5) as v:
-        t0 = time.monotonic()
-        with pytest.raises(MavlinkTimeoutError, match="MAVSDK"):
-            v.upload_mission(items())
-    assert time.monotonic() - t0 < 15
+    with (
+        MavsdkVehicle.connect(mock.mavsdk_url, heartbeat_timeout_s=5) as v,
+        pytest.raises(MavlinkTimeoutError, match="MAVSDK") as info,
+    ):
+        v.upload_mission(items())
+    assert info.value.timeout_s > 0
+    assert mock.autopilot.upload is None and mock.autopilot.user_items == []
 
 
 @pytest.mark.parametrize("persona", [Persona.px4(), Persona.ardupilot()], ids=["px4", "ardupilot"])
 def test_mavsdk_backend_start_flies(mock_vehicle, persona) -> None:
-    import time
-
     mock = mock_vehicle("udpin", persona=persona, speed_h_mps=300.0, speed_v_mps=100.0)
     with MavsdkVehicle.connect(mock.mavsdk_url, heartbeat_timeout_s=5) as v:
         upload_and_verify(v, items(3))
         v.start_mission()
-        deadline = time.monotonic() + 5
-        while time.monotonic() < deadline and mock.autopilot.flying:
-            time.sleep(0.05)
+        assert mock.wait_until(lambda ap: not ap.flying, timeout_s=60)  # mission flown
     lat, lon, _ = mock.autopilot.position()
     last = items(3)[-1]
     assert (lat, lon) == pytest.approx((last.lat_deg, last.lon_deg), abs=2e-5)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import socket
-import time
 
 import pytest
 
@@ -80,14 +79,17 @@ def test_nack_error_names_result(mock_vehicle, fast) -> None:
     assert "MAV_MISSION_NO_SPACE" in str(info.value)
 
 
-def test_silent_vehicle_times_out_in_bounded_time(mock_vehicle, fast) -> None:
+def test_silent_vehicle_times_out_after_the_retries(mock_vehicle, fast) -> None:
+    """Over a socket, the error names the bound its timers set; that the wait really lasts
+    that long is measured on a virtual clock in test_mock_memory.py."""
     mock = mock_vehicle(faults=Faults(no_answer=True))
-    with PymavlinkVehicle.connect(mock.client_url, heartbeat_timeout_s=3, timeouts=fast) as v:
-        t0 = time.monotonic()
-        with pytest.raises(MavlinkTimeoutError):
-            v.upload_mission(items())
-        elapsed = time.monotonic() - t0
-    assert fast.worst_case_silence_s - 0.1 < elapsed < fast.worst_case_silence_s + 1.0
+    with (
+        PymavlinkVehicle.connect(mock.client_url, heartbeat_timeout_s=3, timeouts=fast) as v,
+        pytest.raises(MavlinkTimeoutError, match="MISSION_REQUEST for item 0") as info,
+    ):
+        v.upload_mission(items())
+    assert info.value.timeout_s == pytest.approx(fast.worst_case_silence_s)
+    assert f"{fast.retries} retries" in str(info.value)
 
 
 def _free_udp_port() -> int:
@@ -97,10 +99,9 @@ def _free_udp_port() -> int:
 
 
 def test_no_vehicle_gives_heartbeat_timeout() -> None:
-    t0 = time.monotonic()
-    with pytest.raises(MavlinkTimeoutError, match="heartbeat"):
+    with pytest.raises(MavlinkTimeoutError, match="heartbeat") as info:
         PymavlinkVehicle.connect(f"udpout:127.0.0.1:{_free_udp_port()}", heartbeat_timeout_s=0.5)
-    assert time.monotonic() - t0 < 2.0
+    assert info.value.timeout_s == 0.5
 
 
 def test_wrong_target_system_is_not_accepted(mock_vehicle) -> None:
@@ -187,12 +188,10 @@ def test_mission_start_flies_to_the_loiter(mock_vehicle, fast) -> None:
     with PymavlinkVehicle.connect(mock.client_url, heartbeat_timeout_s=3, timeouts=fast) as v:
         upload_and_verify(v, mission)
         v.start_mission()
-        deadline = time.monotonic() + 5
-        pos = v.position(1)
-        while time.monotonic() < deadline:
-            pos = v.position(1)
-            if abs(pos.lat_deg - 47.3987420) < 1e-6 and abs(pos.relative_alt_m - 30) < 0.5:
-                break
+        assert mock.wait_until(
+            lambda ap: ap.current == 3 and abs(ap.lat_deg - 47.3987420) < 1e-6, timeout_s=60
+        )
+        pos = v.position(5)
     assert pos.lat_deg == pytest.approx(47.398742, abs=1e-5)
     assert pos.lon_deg == pytest.approx(8.546594, abs=1e-5)
     assert pos.relative_alt_m == pytest.approx(30.0, abs=0.5)

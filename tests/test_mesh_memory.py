@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import pytest
 
@@ -36,6 +36,13 @@ def trio(net: MemoryNetwork) -> Iterator[tuple[MemoryBus, MemoryBus, MemoryBus]]
     finally:
         for b in buses:
             b.close()
+
+
+def wait_until(condition: Callable[[], bool], timeout_s: float = 30.0) -> None:
+    """Spin until ``condition()`` holds; the timeout only guards against a hang."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, "condition not met"
 
 
 def drain_all(bus: MemoryBus, timeout: float = 0.05) -> list:
@@ -244,7 +251,7 @@ def test_a_restarted_node_is_not_taken_for_a_replayer(net: MemoryNetwork, trio) 
     first = a.publish("state", 5, {"x": [0, 0]})
     assert b.receive(0.5)
     a.close()
-    time.sleep(0.002)  # the restart takes longer than a microsecond
+    wait_until(lambda: time.time_ns() // 1000 > first.seq)  # the wall clock has moved on
     a2 = net.attach(cfg(1))
     try:
         again = a2.publish("state", 0, {"x": [0, 0]})  # starts over at round 0
@@ -276,7 +283,7 @@ def test_listen_to_filters_vector_messages_by_key_before_decoding(
     b.publish("state", 0, {"x": [3.0, 4.0]})
     b.publish("status", 0, {"phase": "planning"})
     got = c.receive(1.0)
-    deadline = time.monotonic() + 1.0
+    deadline = time.monotonic() + 30.0  # only guards against a hang
     while len(got) < 2 and time.monotonic() < deadline:
         got += c.receive(0.1)
     assert sorted((e.sender, e.kind) for e in got) == [(1, "state"), (2, "status")]

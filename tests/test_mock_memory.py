@@ -134,24 +134,6 @@ def test_position_waits_for_the_fix_in_virtual_time() -> None:
     assert pos.lon_deg > home.lon_deg  # 10 m east
 
 
-def test_set_message_interval_changes_the_rate() -> None:
-    clock = ManualClock()
-    v = MemoryVehicle(MockConfig(position_s=5.0), clock=clock)
-
-    def positions_in(seconds: float) -> int:
-        end, n = clock() + seconds, 0
-        while (left := end - clock()) > 0:
-            msg = v.receive(left)
-            n += msg is not None and msg.get_type() == "GLOBAL_POSITION_INT"
-        return n
-
-    assert positions_in(10.0) <= 3  # 0.2 Hz
-    v.set_message_interval(M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 20.0)
-    assert 18 <= positions_in(1.0) <= 21  # 20 Hz
-    v.set_message_interval(M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 0.0)  # -1: stop
-    assert positions_in(5.0) == 0
-
-
 def test_mission_start_flies_to_the_loiter_in_virtual_time() -> None:
     clock = ManualClock()
     v = MemoryVehicle(MockConfig(persona=Persona.ardupilot(), speed_h_mps=10.0), clock=clock)

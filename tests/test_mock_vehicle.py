@@ -8,8 +8,10 @@ import time
 import pytest
 
 from links.mavlink.codec import dialect, mavutil
+from links.mavlink.errors import CommandError
 from links.mavlink.mock.autopilot import MockAutopilot
 from links.mavlink.mock.config import Faults, MockConfig, Persona
+from links.mavlink.mock.memory import ManualClock, MemoryVehicle
 
 M = dialect
 
@@ -31,7 +33,8 @@ def gcs_for():
             c.close()
 
 
-def wait(conn, kind: str, timeout: float = 3.0, **fields):
+def wait(conn, kind: str, timeout: float = 30.0, **fields):
+    """The next ``kind`` message with ``fields``; the timeout only guards against a hang."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         m = conn.recv_match(type=kind, blocking=True, timeout=0.2)
@@ -57,32 +60,26 @@ def test_heartbeat_from_component_1_and_autopilot_version(mock_vehicle, gcs_for,
     assert ver is not None and ver.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
 
 
-def test_set_message_interval_changes_the_rate(mock_vehicle, gcs_for) -> None:
-    mock = mock_vehicle(position_s=5.0)
-    c = gcs_for(mock)
-    assert wait(c, "HEARTBEAT") is not None
-    c.mav.command_long_send(
-        1,
-        1,
-        M.MAV_CMD_SET_MESSAGE_INTERVAL,
-        0,
-        M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-        50_000,
-        0,
-        0,
-        0,
-        0,
-        0,
-    )
-    assert wait(c, "COMMAND_ACK", command=M.MAV_CMD_SET_MESSAGE_INTERVAL) is not None
-    t0, n = time.monotonic(), 0
-    while time.monotonic() - t0 < 1.0:
-        if c.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.2):
-            n += 1
-    assert 10 <= n <= 30  # 20 Hz asked, not 0.2 Hz
-    c.mav.command_long_send(1, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0)
-    ack = wait(c, "COMMAND_ACK", command=31999)
-    assert ack is not None and ack.result == M.MAV_RESULT_UNSUPPORTED
+def test_set_message_interval_changes_the_rate() -> None:
+    """Counted on the in-memory link's virtual clock, so the rate is exact, not a window
+    of wall-clock time on a busy machine."""
+    clock = ManualClock()
+    v = MemoryVehicle(MockConfig(position_s=5.0), clock=clock)
+
+    def positions_in(seconds: float) -> int:
+        end, n = clock() + seconds, 0
+        while (left := end - clock()) > 0:
+            msg = v.receive(left)
+            n += msg is not None and msg.get_type() == "GLOBAL_POSITION_INT"
+        return n
+
+    assert positions_in(10.0) <= 3  # 0.2 Hz
+    v.set_message_interval(M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 20.0)
+    assert 18 <= positions_in(1.0) <= 21  # 20 Hz asked, not 0.2 Hz
+    v.set_message_interval(M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 0.0)  # interval -1: stop
+    assert positions_in(5.0) == 0
+    with pytest.raises(CommandError, match="MAV_RESULT_UNSUPPORTED"):
+        v.command(31999, retries=0)  # a command the mock does not know
 
 
 def count_msg(mav, n):

@@ -11,6 +11,7 @@ Used in tests as a context manager running in a thread::
 
     with MockVehicle("udpin:127.0.0.1:0", MockConfig(persona=Persona.ardupilot())) as mock:
         link = PymavlinkVehicle.connect(mock.client_url)
+        mock.wait_until(lambda ap: not ap.flying, timeout_s=60)   # a condition, not a sleep
 
 and as a process by ``parallax mock-vehicle``, which calls :meth:`MockVehicle.serve`.
 """
@@ -58,6 +59,7 @@ class MockVehicle:
         self.clock = clock
         self.autopilot = MockAutopilot(self.config, clock())
         self.lock = threading.Lock()
+        self._ticked = threading.Condition(self.lock)
         self._conn: Any = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -125,6 +127,12 @@ class MockVehicle:
     def __exit__(self, *exc: object) -> None:
         self.stop()
 
+    def wait_until(self, predicate: Callable[[MockAutopilot], bool], timeout_s: float) -> bool:
+        """Wait until ``predicate(autopilot)`` holds, checked after each of the mock's
+        ticks (under :attr:`lock`); False if it still does not after ``timeout_s``."""
+        with self._ticked:
+            return self._ticked.wait_for(lambda: predicate(self.autopilot), timeout_s)
+
     # -- serving --------------------------------------------------------------------------
     def serve(self, stop: threading.Event | None = None) -> None:
         """Serve until ``stop`` (or :meth:`stop`) is set. Blocks."""
@@ -141,6 +149,7 @@ class MockVehicle:
                         break
                     self.autopilot.handle(msg, now)
                 out = self.autopilot.tick(now)
+                self._ticked.notify_all()
             for m in out:
                 with contextlib.suppress(OSError):  # the peer went away
                     conn.mav.send(m)
