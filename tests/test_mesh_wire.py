@@ -9,6 +9,7 @@ import json
 import pytest
 
 from links.mesh.errors import Reason, WireError
+from links.mesh.keys import KINDS
 from links.mesh.wire import (
     MAX_MESSAGE_BYTES,
     ReplayGuard,
@@ -183,7 +184,14 @@ def test_non_finite_numbers_anywhere_are_bad_values(text: bytes) -> None:
 )
 def test_vector_of_wrong_shape_is_bad_value(body: dict[str, object]) -> None:
     assert rejected(raw(body=body)) is Reason.BAD_VALUE
-    assert rejected(raw(body=body, kind="commit")) is Reason.BAD_VALUE
+
+
+def test_commit_is_not_a_kind() -> None:
+    """The committed plan is never published on its own key: ``commit`` is garbage."""
+    assert "commit" not in KINDS
+    assert rejected(raw(kind="commit")) is Reason.GARBAGE
+    with pytest.raises(WireError):
+        seal(mission="exp3", sender=1, kind="commit", round=0, seq=0, body={"x": [1.0]})
 
 
 def test_status_and_info_need_no_vector() -> None:
@@ -251,7 +259,7 @@ def test_replay_guard_needs_strictly_increasing_seq_per_sender_and_kind() -> Non
     assert not guard.accept(env(1, "state", 9))
     assert guard.accept(env(1, "state", 11))
     assert guard.accept(env(2, "state", 5))  # other sender
-    assert guard.accept(env(1, "commit", 3))  # other kind
+    assert guard.accept(env(1, "status", 3))  # other kind
 
 
 def test_seq_counter_is_strictly_increasing_even_if_the_clock_steps_back() -> None:
@@ -275,11 +283,10 @@ def test_an_integer_with_too_many_digits_is_garbage_not_a_crash() -> None:
 
 
 @pytest.mark.parametrize("body", [{}, {"x": "123"}, {"x": 5}, {"x": [1, "a"]}, {"x": {"a": 1}}])
-def test_seal_needs_a_vector_for_state_and_commit(body: dict[str, object]) -> None:
-    for kind in ("state", "commit"):
-        with pytest.raises(WireError) as err:
-            seal(mission="exp3", sender=1, kind=kind, round=0, seq=0, body=body)
-        assert err.value.reason is Reason.BAD_VALUE
+def test_seal_needs_a_vector_for_state(body: dict[str, object]) -> None:
+    with pytest.raises(WireError) as err:
+        seal(mission="exp3", sender=1, kind="state", round=0, seq=0, body=body)
+    assert err.value.reason is Reason.BAD_VALUE
     assert seal(mission="exp3", sender=1, kind="state", round=0, seq=0, body={"x": (1, 2)})[
         0
     ].x == [1.0, 2.0]

@@ -131,9 +131,9 @@ def test_two_sessions_exchange_messages_but_never_hear_themselves(pair) -> None:
     assert got == sent
     assert a.receive(0.2) == []  # own puts are not delivered back
     assert a.inbox.stats().from_self == 0
-    b.publish("commit", 5, {"x": [1, 2], "digest": "abc"})
+    b.publish("status", 5, {"phase": "planning", "digest": "abc"})
     (c,) = a.receive(5.0)
-    assert (c.kind, c.sender, c.body["digest"]) == ("commit", 2, "abc")
+    assert (c.kind, c.sender, c.body["digest"]) == ("status", 2, "abc")
 
 
 def test_info_queryable_and_liveliness_leave(pair) -> None:
@@ -189,7 +189,7 @@ def test_a_node_subscribes_only_to_the_senders_it_listens_to() -> None:
     members = frozenset({1, 2, 3})
     ep = f"tcp/127.0.0.1:{port}"
     cfg1 = MeshConfig(
-        "zs", 1, members, vector_from=frozenset({3}), filter_kinds=frozenset({"state", "status"})
+        "zs", 1, members, vector_from=frozenset({3}), filter_kinds=frozenset({"state"})
     )
     with (
         ZenohBus(cfg1, zenoh_config(listen=[ep])) as a,
@@ -203,18 +203,17 @@ def test_a_node_subscribes_only_to_the_senders_it_listens_to() -> None:
                 break
         for k in range(1, 4):
             b.publish("state", k, {"x": [float(k)]})
-            b.publish("status", k, {"phase": "planning"})
-            b.publish("commit", k, {"x": [float(k)]})  # commit is not filtered here
+            b.publish("status", k, {"phase": "planning"})  # status is not filtered here
             c.publish("state", k, {"x": [float(k)]})
         got: list = []
         while len(got) < 6 and (more := a.receive(3.0)):
             got += more
-        assert sorted({(e.sender, e.kind) for e in got}) == [(2, "commit"), (3, "state")]
+        assert sorted({(e.sender, e.kind) for e in got}) == [(2, "status"), (3, "state")]
         assert a.stats().inbox.filtered == 0  # nothing unwanted reached the session
         a.listen_to({2, 3}, ("state", "status"))
         for _ in range(100):
-            b.publish("status", 9, {"phase": "planning"})
-            if any(e.sender == 2 and e.kind == "status" for e in a.receive(0.1)):
+            b.publish("state", 9, {"x": [9.0]})
+            if any(e.sender == 2 and e.kind == "state" for e in a.receive(0.1)):
                 break
         else:
             pytest.fail("node 1 never heard node 2 after listening to it")

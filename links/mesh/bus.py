@@ -31,7 +31,7 @@ from links.mesh.errors import MeshClosedError, MeshConfigError, MeshTimeoutError
 from links.mesh.inbox import Inbox, InboxStats
 from links.mesh.keys import PUBLISHED_KINDS, MissionKeys, validate_mission, validate_node_id
 from links.mesh.linkmodel import LinkModel
-from links.mesh.wire import Envelope, SeqCounter, WireSpec, seal
+from links.mesh.wire import VECTOR_KINDS, Envelope, SeqCounter, WireSpec, seal
 
 
 @dataclass(frozen=True, slots=True)
@@ -42,7 +42,7 @@ class MeshConfig:
         mission: mission id (see :mod:`links.mesh.keys`).
         node_id: this node's id.
         members: ids of the formation; only they may send.
-        dim: length of ``body.x`` in state/commit messages; None accepts any.
+        dim: length of ``body.x`` in state messages; None accepts any.
         key: pre-shared mission key (≥ 16 bytes); enables tags and replay rejection.
         link_model: applied on receipt; None means every link is up.
         inbox_capacity: size of the drop-oldest receive ring.
@@ -54,7 +54,7 @@ class MeshConfig:
             expression before decoding and counted in ``InboxStats.filtered``, not as a
             rejection. None (default) wants every member's; an empty set none (a ground
             station watching status only).
-        filter_kinds: the kinds ``vector_from`` applies to (default state and commit).
+        filter_kinds: the kinds ``vector_from`` applies to (default: state).
     """
 
     mission: str
@@ -66,7 +66,7 @@ class MeshConfig:
     inbox_capacity: int = 1024
     observer: bool = False
     vector_from: frozenset[int] | None = None
-    filter_kinds: frozenset[str] = frozenset({"state", "commit"})
+    filter_kinds: frozenset[str] = VECTOR_KINDS
 
     def __post_init__(self) -> None:
         validate_mission(self.mission)
@@ -171,7 +171,7 @@ class Bus(ABC):
     # -- public interface -----------------------------------------------------------
 
     def publish(self, kind: str, round: int, body: Mapping[str, Any]) -> Envelope:
-        """Sign and send a ``state``, ``commit`` or ``status`` message.
+        """Sign and send a ``state`` or ``status`` message.
 
         Raises:
             WireError: the body holds a non-finite value or ``x`` of the wrong length.
@@ -195,7 +195,7 @@ class Bus(ABC):
         )
         # A vector of the wrong length fails here, loudly, not silently at every receiver.
         dim = self.config.dim
-        if kind in ("state", "commit") and dim is not None and len(env.x) != dim:
+        if kind in VECTOR_KINDS and dim is not None and len(env.x) != dim:
             raise WireError(Reason.BAD_VALUE, f"x has {len(env.x)} values, expected {dim}")
         with self._lock:
             self._round = max(self._round, round)
@@ -261,9 +261,7 @@ class Bus(ABC):
                 return env.body
         raise MeshTimeoutError(f"no info from node {peer} within {timeout} s")
 
-    def listen_to(
-        self, senders: Iterable[int] | None, kinds: Iterable[str] = ("state", "commit")
-    ) -> None:
+    def listen_to(self, senders: Iterable[int] | None, kinds: Iterable[str] = VECTOR_KINDS) -> None:
         """Want messages of ``kinds`` only from ``senders`` from now on (None: from all).
 
         The others are dropped by key before decoding: a node hears its communication

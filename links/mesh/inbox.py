@@ -43,7 +43,7 @@ class Inbox:
             ignored).
         link_model: applied to every valid message; default :class:`PerfectLinks`.
         capacity: ring size; the oldest message is dropped when full.
-        vector_from: senders whose ``state``/``commit`` messages are wanted (None: all);
+        vector_from: senders whose ``state`` messages are wanted (None: all);
             the others are dropped by key expression, before decoding (``filtered``).
         keys: the mission's key expressions (needed with ``vector_from``).
     """
@@ -122,7 +122,8 @@ class Inbox:
             self._filter_kinds = frozenset(kinds)
 
     def _unwanted(self, key_expr: str | None) -> bool:
-        """A state/commit message from a sender outside ``vector_from`` (by its key alone).
+        """A message of a filtered kind from a sender outside ``vector_from`` (by its key
+        alone).
 
         Keys that do not parse are left to :func:`decode`, which counts them as garbage.
         """

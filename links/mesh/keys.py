@@ -3,7 +3,6 @@
 Every key of a mission lives under ``parallax/<mission>``::
 
     parallax/<mission>/state/<sender>    per-round DSSPA state (kind ``state``)
-    parallax/<mission>/commit/<sender>   the committed plan (kind ``commit``)
     parallax/<mission>/status/<sender>   status for the ground station (kind ``status``)
     parallax/<mission>/info/<sender>     queryable: node information (kind ``info``)
     parallax/<mission>/alive/<sender>    liveliness token of a running node
@@ -21,7 +20,7 @@ from dataclasses import dataclass
 from links.mesh.errors import MeshConfigError
 
 ROOT = "parallax"
-PUBLISHED_KINDS: tuple[str, ...] = ("state", "commit", "status")
+PUBLISHED_KINDS: tuple[str, ...] = ("state", "status")
 """Kinds sent with put (the ``info`` kind travels as a query reply)."""
 KINDS: tuple[str, ...] = (*PUBLISHED_KINDS, "info")
 
@@ -56,8 +55,8 @@ class MissionKeys:
     >>> k = MissionKeys("exp3")
     >>> k.key("state", 4)
     'parallax/exp3/state/4'
-    >>> k.parse("parallax/exp3/commit/12")
-    ('commit', 12)
+    >>> k.parse("parallax/exp3/status/12")
+    ('status', 12)
     """
 
     mission: str

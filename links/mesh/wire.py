@@ -9,11 +9,11 @@ Every message is one compact JSON object (UTF-8, at most :data:`MAX_MESSAGE_BYTE
 ``v``      int, the wire version, :data:`WIRE_VERSION` (1)
 ``mission`` str, the mission id (also the second chunk of the key expression)
 ``sender`` int, the node id; must be a member of the formation
-``kind``   ``"state"``, ``"commit"``, ``"status"`` or ``"info"``
+``kind``   ``"state"``, ``"status"`` or ``"info"``
 ``round``  int ≥ 0, the sender's DSSPA round
 ``seq``    int ≥ 0, strictly increasing per sender; seeded from the wall clock in
            microseconds so that a restarted node's numbers are still higher
-``body``   object; for ``state`` and ``commit`` it holds ``"x"``: a list of ``dim``
+``body``   object; for ``state`` it holds ``"x"``: a list of ``dim``
            finite numbers (the decision vector)
 ``tag``    optional: lowercase hex HMAC-SHA256, keyed with the mission key, over the
            canonical encoding of all the other fields
@@ -55,7 +55,7 @@ from links.mesh.keys import KINDS, MissionKeys, validate_mission
 
 WIRE_VERSION = 1
 MAX_MESSAGE_BYTES = 1 << 20
-VECTOR_KINDS: frozenset[str] = frozenset({"state", "commit"})
+VECTOR_KINDS: frozenset[str] = frozenset({"state"})
 """Kinds whose body must carry the decision vector ``x``."""
 
 _REQUIRED = frozenset({"v", "mission", "sender", "kind", "round", "seq", "body"})
@@ -67,7 +67,7 @@ _TAG_LEN = 64  # hex digits of a SHA-256 digest
 class Envelope:
     """One validated message. ``body`` is a plain dict: treat it as read-only.
 
-    For kinds ``state`` and ``commit``, ``body["x"]`` is a list of ``float`` of the
+    For kind ``state``, ``body["x"]`` is a list of ``float`` of the
     configured dimension (ints on the wire are converted).
     """
 
@@ -82,7 +82,7 @@ class Envelope:
 
     @property
     def x(self) -> list[float]:
-        """The decision vector of a ``state``/``commit`` message."""
+        """The decision vector of a ``state`` message."""
         return self.body["x"]
 
     def fields(self) -> dict[str, Any]:
@@ -105,7 +105,7 @@ class WireSpec:
     Attributes:
         mission: the mission id.
         members: node ids allowed to send.
-        dim: length of ``body.x`` for ``state``/``commit``; ``None`` accepts any length ≥ 1.
+        dim: length of ``body.x`` for ``state``; ``None`` accepts any length ≥ 1.
         key: the pre-shared mission key; when set, every message must carry a valid tag
             and replays are rejected.
     """

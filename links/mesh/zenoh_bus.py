@@ -33,6 +33,7 @@ import zenoh
 from links.mesh.bus import Bus, MeshConfig
 from links.mesh.errors import MeshConfigError, MeshError
 from links.mesh.keys import PUBLISHED_KINDS
+from links.mesh.wire import VECTOR_KINDS
 
 log = logging.getLogger(__name__)
 
@@ -218,9 +219,7 @@ class ZenohBus(Bus):
         for key in sorted(set(self._subs) - want):
             self._subs.pop(key).undeclare()
 
-    def listen_to(
-        self, senders: Iterable[int] | None, kinds: Iterable[str] = ("state", "commit")
-    ) -> None:
+    def listen_to(self, senders: Iterable[int] | None, kinds: Iterable[str] = VECTOR_KINDS) -> None:
         """See :meth:`Bus.listen_to`; here the subscriptions themselves follow."""
         super().listen_to(senders, kinds)
         with self._sub_lock:

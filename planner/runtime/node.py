@@ -57,7 +57,7 @@ log = logging.getLogger("parallax.node")
 EXIT_OK = 0
 EXIT_FAILED = 1
 FINISHED_PHASES = ("committed", "uploading", "verified", "stopped")
-LISTENED_KINDS = frozenset({"state", "commit", "status"})
+LISTENED_KINDS = frozenset({"state", "status"})
 """What a node hears from its neighbours only (the ground station hears every status)."""
 
 
