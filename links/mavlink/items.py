@@ -101,6 +101,17 @@ class MissionItem:
             f"lat={self.lat_deg:.7f} lon={self.lon_deg:.7f} z={self.z:.2f}"
         )
 
+    def fields(self) -> dict[str, Any]:
+        """The fields by name (the names of ``MISSION_ITEM_INT`` and of MAVSDK's items)."""
+        return {name: getattr(self, name) for name in _FIELD_TYPES}
+
+    @classmethod
+    def from_fields(cls, obj: Any, **override: Any) -> MissionItem:
+        """From any object with the fields' names as attributes (a decoded message, a
+        MAVSDK item), each converted to the field's type; ``override`` replaces some."""
+        values = {n: t(getattr(obj, n)) for n, t in _FIELD_TYPES.items() if n not in override}
+        return cls(**values, **override)
+
     @classmethod
     def from_message(cls, msg: Any) -> MissionItem:
         """From a decoded ``MISSION_ITEM_INT`` or (legacy) ``MISSION_ITEM`` message.
@@ -114,61 +125,59 @@ class MissionItem:
             x, y = deg_to_e7(msg.x), deg_to_e7(msg.y)
         else:
             raise TypeError(f"not a mission item message: {kind}")
-        return cls(
-            seq=int(msg.seq),
-            frame=int(msg.frame),
-            command=int(msg.command),
-            current=int(msg.current),
-            autocontinue=int(msg.autocontinue),
-            param1=float(msg.param1),
-            param2=float(msg.param2),
-            param3=float(msg.param3),
-            param4=float(msg.param4),
-            x=x,
-            y=y,
-            z=float(msg.z),
-            mission_type=int(getattr(msg, "mission_type", _M.MAV_MISSION_TYPE_MISSION)),
+        mission_type = int(getattr(msg, "mission_type", _M.MAV_MISSION_TYPE_MISSION))
+        return cls.from_fields(msg, x=x, y=y, mission_type=mission_type)
+
+    def _encode(self, encode: Any, frame: int, x: float, y: float, target: tuple[int, int]) -> Any:
+        return encode(
+            *target,
+            self.seq,
+            frame,
+            self.command,
+            self.current,
+            self.autocontinue,
+            self.param1,
+            self.param2,
+            self.param3,
+            self.param4,
+            x,
+            y,
+            self.z,
+            self.mission_type,
         )
 
     def to_message(self, mav: Any, target_system: int, target_component: int) -> Any:
         """A ``MISSION_ITEM_INT`` message object built with the codec ``mav``."""
-        return mav.mission_item_int_encode(
-            target_system,
-            target_component,
-            self.seq,
-            self.frame,
-            self.command,
-            self.current,
-            self.autocontinue,
-            self.param1,
-            self.param2,
-            self.param3,
-            self.param4,
-            self.x,
-            self.y,
-            self.z,
-            self.mission_type,
-        )
+        target = (target_system, target_component)
+        return self._encode(mav.mission_item_int_encode, self.frame, self.x, self.y, target)
 
     def to_legacy_message(self, mav: Any, target_system: int, target_component: int) -> Any:
         """A (deprecated) ``MISSION_ITEM`` message: degrees in float32, INT frame mapped."""
-        return mav.mission_item_encode(
-            target_system,
-            target_component,
-            self.seq,
+        return self._encode(
+            mav.mission_item_encode,
             canonical_frame(self.frame),
-            self.command,
-            self.current,
-            self.autocontinue,
-            self.param1,
-            self.param2,
-            self.param3,
-            self.param4,
             self.lat_deg,
             self.lon_deg,
-            self.z,
-            self.mission_type,
+            (target_system, target_component),
         )
+
+
+_FIELD_TYPES: dict[str, type] = {
+    "seq": int,
+    "frame": int,
+    "command": int,
+    "current": int,
+    "autocontinue": int,
+    "param1": float,
+    "param2": float,
+    "param3": float,
+    "param4": float,
+    "x": int,
+    "y": int,
+    "z": float,
+    "mission_type": int,
+}
+"""The fields of :class:`MissionItem` and their types."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -84,39 +84,7 @@ def _import_mavsdk() -> Any:
 def _to_sdk(item: MissionItem) -> Any:
     from mavsdk.plugins.mission_raw import MissionItem as SdkItem
 
-    return SdkItem(
-        seq=item.seq,
-        frame=item.frame,
-        command=item.command,
-        current=item.current,
-        autocontinue=item.autocontinue,
-        param1=item.param1,
-        param2=item.param2,
-        param3=item.param3,
-        param4=item.param4,
-        x=item.x,
-        y=item.y,
-        z=item.z,
-        mission_type=item.mission_type,
-    )
-
-
-def _from_sdk(item: Any) -> MissionItem:
-    return MissionItem(
-        seq=int(item.seq),
-        frame=int(item.frame),
-        command=int(item.command),
-        current=int(item.current),
-        autocontinue=int(item.autocontinue),
-        param1=float(item.param1),
-        param2=float(item.param2),
-        param3=float(item.param3),
-        param4=float(item.param4),
-        x=int(item.x),
-        y=int(item.y),
-        z=float(item.z),
-        mission_type=int(item.mission_type),
-    )
+    return SdkItem(**item.fields())  # mission_raw's items have MISSION_ITEM_INT's fields
 
 
 def _mission_error(exc: Any, operation: str, elapsed_s: float = math.nan) -> Exception:
@@ -314,7 +282,7 @@ class MavsdkVehicle:
             raw = self._run(self._mission.download_mission())
         except MissionRawError as exc:
             raise _mission_error(exc, "download", time.monotonic() - t0) from exc
-        return from_wire([_from_sdk(it) for it in raw], self.info.autopilot)
+        return from_wire([MissionItem.from_fields(it) for it in raw], self.info.autopilot)
 
     def start_mission(self, timeout_s: float = 5.0) -> None:
         """Arm (``action.arm``), then ``mission_raw.start_mission`` (MAVSDK sets the

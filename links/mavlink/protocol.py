@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from links.mavlink.codec import Message, dialect, enum_name
@@ -190,8 +190,7 @@ class UploadTransfer(_Transfer):
     ) -> None:
         super().__init__(mav, target_system, target_component, mission_type, timeouts)
         self.items = tuple(
-            MissionItem(**{**_fields(it), "seq": i, "mission_type": mission_type})
-            for i, it in enumerate(items)
+            replace(it, seq=i, mission_type=mission_type) for i, it in enumerate(items)
         )
         self.highest_requested = -1
         self.result: tuple[MissionItem, ...] = ()
@@ -314,10 +313,6 @@ class DownloadTransfer(_Transfer):
         if kind == "MISSION_ACK" and int(msg.type) != _M.MAV_MISSION_ACCEPTED:
             return self._nack(msg)
         return []
-
-
-def _fields(item: MissionItem) -> dict[str, Any]:
-    return {name: getattr(item, name) for name in MissionItem.__slots__}
 
 
 Transfer = UploadTransfer | DownloadTransfer

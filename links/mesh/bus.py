@@ -105,7 +105,25 @@ class BusStats:
     inbox: InboxStats
 
 
-class Bus(ABC):
+class ClosesOnExit:
+    """``with obj:`` calls ``obj.close()`` on the way out, even after an error."""
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+class Bus(ClosesOnExit, ABC):
     """One node's connection to the mission mesh. Subclasses implement the transport."""
 
     def __init__(self, config: MeshConfig) -> None:
@@ -296,14 +314,3 @@ class Bus(ABC):
     def _check_open(self) -> None:
         if self._closed:
             raise MeshClosedError("the bus is closed")
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()

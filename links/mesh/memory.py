@@ -25,14 +25,12 @@ import random
 import threading
 import time
 from collections.abc import Iterable
-from types import TracebackType
-from typing import Self
 
-from links.mesh.bus import Bus, MeshConfig
+from links.mesh.bus import Bus, ClosesOnExit, MeshConfig
 from links.mesh.errors import MeshConfigError, MeshTimeoutError
 
 
-class MemoryNetwork:
+class MemoryNetwork(ClosesOnExit):
     """The shared medium of several :class:`MemoryBus` nodes of one process.
 
     Args:
@@ -44,10 +42,8 @@ class MemoryNetwork:
         self._lock = threading.Condition()
         self._rng = random.Random(seed)
         self._buses: dict[int, MemoryBus] = {}
-        self._loss: dict[tuple[int, int], float] = {}
-        self._default_loss = 0.0
-        self._delay: dict[tuple[int, int], float] = {}
-        self._default_delay = delay_s
+        self._loss: dict[tuple[int, int] | None, float] = {None: 0.0}
+        self._delay: dict[tuple[int, int] | None, float] = {None: delay_s}
         self._groups: list[frozenset[int]] | None = None
         self._heap: list[tuple[float, int, int, str, bytes]] = []
         self._last_due: dict[tuple[int, int], float] = {}
@@ -62,13 +58,7 @@ class MemoryNetwork:
         """Lose a fraction ``p`` of messages ``sender → receiver`` (None, None: every link)."""
         if not 0.0 <= p <= 1.0:
             raise MeshConfigError("loss", f"{p!r} not in [0, 1]")
-        with self._lock:
-            if sender is None and receiver is None:
-                self._default_loss = p
-            elif sender is None or receiver is None:
-                raise MeshConfigError("loss", "give both sender and receiver, or neither")
-            else:
-                self._loss[(sender, receiver)] = p
+        self._set_link(self._loss, sender, receiver, p, "loss")
 
     def set_delay(
         self, delay_s: float, sender: int | None = None, receiver: int | None = None
@@ -76,13 +66,26 @@ class MemoryNetwork:
         """One-way delay in seconds of ``sender → receiver`` (default: every link)."""
         if delay_s < 0:
             raise MeshConfigError("delay_s", "must be >= 0")
+        self._set_link(self._delay, sender, receiver, delay_s, "delay")
+
+    def _set_link(
+        self,
+        table: dict[tuple[int, int] | None, float],
+        sender: int | None,
+        receiver: int | None,
+        value: float,
+        field: str,
+    ) -> None:
+        """``table[(sender, receiver)] = value``; both None sets the default (key None)."""
+        if (sender is None) != (receiver is None):
+            raise MeshConfigError(field, "give both sender and receiver, or neither")
+        key = None if sender is None or receiver is None else (sender, receiver)
         with self._lock:
-            if sender is None and receiver is None:
-                self._default_delay = delay_s
-            elif sender is None or receiver is None:
-                raise MeshConfigError("delay", "give both sender and receiver, or neither")
-            else:
-                self._delay[(sender, receiver)] = delay_s
+            table[key] = value
+
+    def _link(self, table: dict[tuple[int, int] | None, float], a: int, b: int) -> float:
+        """The value of ``a → b`` in ``table``, or its default."""
+        return table.get((a, b), table[None])
 
     def partition(self, *groups: Iterable[int]) -> None:
         """Split the network: nodes hear each other only within one group.
@@ -154,9 +157,9 @@ class MemoryNetwork:
                 if rid == sender or not self._reachable(sender, rid):
                     continue
                 link = (sender, rid)
-                if self._rng.random() < self._loss.get(link, self._default_loss):
+                if self._rng.random() < self._link(self._loss, *link):
                     continue
-                delay = self._delay.get(link, self._default_delay)
+                delay = self._link(self._delay, *link)
                 if delay <= 0 and link not in self._last_due:
                     immediate.append(bus)
                     continue
@@ -185,12 +188,10 @@ class MemoryNetwork:
             bus = self._buses.get(peer)
             up = bus is not None and self._reachable(asker, peer)
             lost = up and (
-                self._rng.random() < self._loss.get((asker, peer), self._default_loss)
-                or self._rng.random() < self._loss.get((peer, asker), self._default_loss)
+                self._rng.random() < self._link(self._loss, asker, peer)
+                or self._rng.random() < self._link(self._loss, peer, asker)
             )
-            rtt = self._delay.get((asker, peer), self._default_delay) + self._delay.get(
-                (peer, asker), self._default_delay
-            )
+            rtt = self._link(self._delay, asker, peer) + self._link(self._delay, peer, asker)
         if not up or lost or rtt > timeout or bus is None:
             time.sleep(timeout)
             return []
@@ -206,17 +207,6 @@ class MemoryNetwork:
         for b in buses:
             b.close()
         self._thread.join(timeout=5.0)
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 class MemoryBus(Bus):
