@@ -141,3 +141,16 @@ def test_commands_are_front_ends_only():
             if name.startswith("planner.commands"):
                 offenders.append(f"{path.relative_to(ROOT)}: {name}")
     assert not offenders
+
+
+def test_the_vehicle_link_never_imports_its_mock():
+    """``links/mavlink/mock`` is a package of its own: the link it imitates a vehicle
+    for does not depend on it."""
+    offenders = []
+    for path in (ROOT / "links").rglob("*.py"):
+        if path.is_relative_to(ROOT / "links" / "mavlink" / "mock"):
+            continue
+        for name in _imports(path):
+            if name.startswith("links.mavlink.mock"):
+                offenders.append(f"{path.relative_to(ROOT)}: {name}")
+    assert not offenders
