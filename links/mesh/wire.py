@@ -213,6 +213,26 @@ def decode(payload: bytes, spec: WireSpec, *, key_expr: str | None = None) -> En
     Raises:
         WireError: with the reason of the first failed check.
     """
+    doc = _parse(payload)
+    _check_shape(doc)
+    _check_origin(doc, spec, key_expr)
+    sent_x = _check_values(doc, spec)
+    if spec.key is not None:
+        _check_tag(doc, spec.key, sent_x)
+    return Envelope(
+        doc["mission"],
+        doc["sender"],
+        doc["kind"],
+        doc["round"],
+        doc["seq"],
+        doc["body"],
+        v=WIRE_VERSION,
+        tag=doc.get("tag"),
+    )
+
+
+def _parse(payload: bytes) -> dict[str, Any]:
+    """Size, UTF-8, JSON syntax, duplicate keys, non-finite literals, an object."""
     if len(payload) > MAX_MESSAGE_BYTES:
         raise WireError(Reason.GARBAGE, f"{len(payload)} bytes > {MAX_MESSAGE_BYTES}")
     try:
@@ -227,6 +247,11 @@ def decode(payload: bytes, spec: WireSpec, *, key_expr: str | None = None) -> En
         raise WireError(Reason.GARBAGE, f"not JSON: {type(exc).__name__}") from None
     if not isinstance(doc, dict):
         raise WireError(Reason.GARBAGE, f"not a JSON object but {type(doc).__name__}")
+    return doc
+
+
+def _check_shape(doc: dict[str, Any]) -> None:
+    """The version, then the fields present and of their types."""
     if "v" not in doc:
         raise WireError(Reason.GARBAGE, "no version field 'v'")
     if not _is_int(doc["v"]) or doc["v"] != WIRE_VERSION:
@@ -236,56 +261,73 @@ def decode(payload: bytes, spec: WireSpec, *, key_expr: str | None = None) -> En
         raise WireError(Reason.GARBAGE, f"missing fields {sorted(missing)}")
     if unknown := keys - _ALLOWED:
         raise WireError(Reason.GARBAGE, f"unknown fields {sorted(unknown)}")
-    mission, sender, kind = doc["mission"], doc["sender"], doc["kind"]
-    round_, seq, body, tag = doc["round"], doc["seq"], doc["body"], doc.get("tag")
-    if not isinstance(mission, str):
+    tag = doc.get("tag")
+    if not isinstance(doc["mission"], str):
         raise WireError(Reason.GARBAGE, "mission is not a string")
-    if not (_is_int(sender) and _is_int(round_) and _is_int(seq)):
+    if not all(_is_int(doc[k]) for k in ("sender", "round", "seq")):
         raise WireError(Reason.GARBAGE, "sender, round and seq must be integers")
-    if kind not in KINDS:
-        raise WireError(Reason.GARBAGE, f"unknown kind {kind!r}")
-    if not isinstance(body, dict):
+    if doc["kind"] not in KINDS:
+        raise WireError(Reason.GARBAGE, f"unknown kind {doc['kind']!r}")
+    if not isinstance(doc["body"], dict):
         raise WireError(Reason.GARBAGE, "body is not an object")
     if tag is not None and not (isinstance(tag, str) and len(tag) == _TAG_LEN):
         raise WireError(Reason.GARBAGE, "tag is not 64 hex digits")
+
+
+def _check_origin(doc: dict[str, Any], spec: WireSpec, key_expr: str | None) -> None:
+    """The mission, a member as sender, and a key expression that agrees."""
+    mission, sender, kind = doc["mission"], doc["sender"], doc["kind"]
     if mission != spec.mission:
         raise WireError(Reason.WRONG_MISSION, f"mission {mission!r}, expected {spec.mission!r}")
     if sender not in spec.members:
         raise WireError(Reason.NON_MEMBER, f"sender {sender} is not a member")
-    if key_expr is not None:
-        try:
-            key_kind, key_sender = MissionKeys(spec.mission).parse(key_expr)
-        except ValueError as exc:
-            raise WireError(Reason.GARBAGE, str(exc)) from None
-        if (key_kind, key_sender) != (kind, sender):
-            raise WireError(
-                Reason.GARBAGE,
-                f"key says {key_kind}/{key_sender}, envelope says {kind}/{sender}",
-            )
-    if round_ < 0 or seq < 0:
-        raise WireError(Reason.BAD_VALUE, f"negative round {round_} or seq {seq}")
+    if key_expr is None:
+        return
+    try:
+        key_kind, key_sender = MissionKeys(spec.mission).parse(key_expr)
+    except ValueError as exc:
+        raise WireError(Reason.GARBAGE, str(exc)) from None
+    if (key_kind, key_sender) != (kind, sender):
+        raise WireError(
+            Reason.GARBAGE, f"key says {key_kind}/{key_sender}, envelope says {kind}/{sender}"
+        )
+
+
+def _check_values(doc: dict[str, Any], spec: WireSpec) -> list[Any] | None:
+    """Non-negative round and seq, finite numbers, ``body.x`` of ``spec.dim`` numbers.
+
+    Converts ``body["x"]`` to floats in place; returns ``x`` as it was sent (None for
+    kinds without a vector), which is what the tag covers.
+    """
+    body = doc["body"]
+    if doc["round"] < 0 or doc["seq"] < 0:
+        raise WireError(Reason.BAD_VALUE, f"negative round {doc['round']} or seq {doc['seq']}")
     if not _all_finite(body):
         raise WireError(Reason.BAD_VALUE, "non-finite number in body")
-    if kind in VECTOR_KINDS:
-        x = body.get("x")
-        if not isinstance(x, list) or not all(isinstance(v, float) or _is_int(v) for v in x):
-            raise WireError(Reason.BAD_VALUE, "body.x is not a list of numbers")
-        if (spec.dim is None and not x) or (spec.dim is not None and len(x) != spec.dim):
-            raise WireError(Reason.BAD_VALUE, f"body.x has {len(x)} values, expected {spec.dim}")
-        try:
-            x_float = [float(v) for v in x]
-        except OverflowError:  # an int beyond the float range
-            raise WireError(Reason.BAD_VALUE, "number out of float range in body.x") from None
-        body["x"] = x_float
-    if spec.key is not None:
-        if tag is None:
-            raise WireError(Reason.FORGED, "no tag but a mission key is configured")
-        fields_ = {k: v for k, v in doc.items() if k != "tag"}
-        if kind in VECTOR_KINDS:  # sign what the sender signed: its numbers, not ours
-            fields_["body"] = {**body, "x": x}
-        if not hmac.compare_digest(compute_tag(spec.key, fields_), tag):
-            raise WireError(Reason.FORGED, "tag does not match")
-    return Envelope(mission, sender, kind, round_, seq, body, v=WIRE_VERSION, tag=tag)
+    if doc["kind"] not in VECTOR_KINDS:
+        return None
+    x = body.get("x")
+    if not isinstance(x, list) or not all(isinstance(v, float) or _is_int(v) for v in x):
+        raise WireError(Reason.BAD_VALUE, "body.x is not a list of numbers")
+    if (spec.dim is None and not x) or (spec.dim is not None and len(x) != spec.dim):
+        raise WireError(Reason.BAD_VALUE, f"body.x has {len(x)} values, expected {spec.dim}")
+    try:
+        body["x"] = [float(v) for v in x]
+    except OverflowError:  # an int beyond the float range
+        raise WireError(Reason.BAD_VALUE, "number out of float range in body.x") from None
+    return x
+
+
+def _check_tag(doc: dict[str, Any], key: bytes, sent_x: list[Any] | None) -> None:
+    """The HMAC tag over what the sender signed: its numbers, not our floats."""
+    tag = doc.get("tag")
+    if tag is None:
+        raise WireError(Reason.FORGED, "no tag but a mission key is configured")
+    fields_ = {k: v for k, v in doc.items() if k != "tag"}
+    if sent_x is not None:
+        fields_["body"] = {**doc["body"], "x": sent_x}
+    if not hmac.compare_digest(compute_tag(key, fields_), tag):
+        raise WireError(Reason.FORGED, "tag does not match")
 
 
 class ReplayGuard:
