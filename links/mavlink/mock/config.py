@@ -1,18 +1,8 @@
 """What defines a mock vehicle: its persona (ArduPilot or PX4), its faults, its place.
 
-Personas (:class:`Persona`) imitate what the link must cope with:
-
-- **ArduPilot**: asks for items with the legacy ``MISSION_REQUEST``; keeps seq 0 as home
-  and overwrites whatever was uploaded there; reads seq 0 back as the current home in
-  ``MAV_FRAME_GLOBAL`` (AMSL); returns items with the non-INT frame number, altitudes in
-  whole centimetres; re-sends its request after ~1 s without an item and cancels an
-  upload after ~8 s; one transfer at a time; reports position (0, 0) until its EKF
-  origin is set (``position_fix_after_s``).
-- **PX4**: asks with ``MISSION_REQUEST_INT``; no home item; re-sends its request after
-  250 ms without an item (PX4's mission manager retry timeout) and gives up after 5 s.
-
-``Persona(..., rerequest_s=None)`` makes a vehicle that never re-asks, so that only the
-client's timers can recover a loss (used to prove that they do).
+The personas' behaviours are tabled in docs/mock-vehicle.md; ``Persona(...,
+rerequest_s=None)`` makes a vehicle that never re-asks, so that only the client's timers
+can recover a loss.
 """
 
 from __future__ import annotations
@@ -24,7 +14,7 @@ from links.mavlink.autopilots import Autopilot
 
 @dataclass(frozen=True, slots=True)
 class Persona:
-    """Autopilot-specific behaviour of the mock (see the module docstring).
+    """Autopilot-specific behaviour of the mock.
 
     Attributes:
         autopilot: the family it claims in its heartbeat.
@@ -47,10 +37,13 @@ class Persona:
 
     @classmethod
     def ardupilot(cls) -> Persona:
+        """Legacy requests, home at seq 0, plain frames and centimetres on read-back,
+        re-asks after 1 s, cancels after 8 s idle."""
         return cls(Autopilot.ARDUPILOT, True, True, True, 1.0, 8.0, 0.01)
 
     @classmethod
     def px4(cls) -> Persona:
+        """``MISSION_REQUEST_INT``, no home item, re-asks after 250 ms, cancels after 5 s."""
         return cls(Autopilot.PX4, False, False, False, 0.25, 5.0, 0.0)
 
     @classmethod
