@@ -1,7 +1,7 @@
 """The mission protocol state machines against the mock autopilot, in memory.
 
-Real MAVLink 2 bytes (packed by one codec, parsed by the other) but no sockets and a
-simulated clock, so losses, NACKs and silence are deterministic and fast.
+Real MAVLink 2 bytes (the in-memory link: packed by one codec, parsed by the other) but
+no sockets and a manual clock, so losses, NACKs and silence are deterministic and fast.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from links.mavlink.errors import MavlinkTimeoutError, MissionNackError, MissionP
 from links.mavlink.items import MissionItem, compare_missions
 from links.mavlink.mock.autopilot import MockAutopilot
 from links.mavlink.mock.config import Faults, MockConfig, Persona
+from links.mavlink.mock.memory import ManualClock, MemoryConnection
 from links.mavlink.protocol import (
     DEFAULT_TIMEOUTS,
     DownloadTransfer,
@@ -28,36 +29,26 @@ M = dialect
 
 
 class Wire:
-    """GCS ↔ mock over an in-memory 'link' with a simulated clock."""
+    """GCS ↔ mock over the in-memory link (real MAVLink 2 frames) on a manual clock."""
 
     def __init__(self, mock: MockAutopilot) -> None:
         self.mock = mock
-        self.gcs = codec(255, M.MAV_COMP_ID_MISSIONPLANNER)
-        self.gcs_rx = codec(255, M.MAV_COMP_ID_MISSIONPLANNER)
-        self.mock_tx = codec(mock.config.sysid, M.MAV_COMP_ID_AUTOPILOT1)
-        self.mock_rx = codec(mock.config.sysid, M.MAV_COMP_ID_AUTOPILOT1)
-        self.t = 0.0
-        self.inbox: list = []
+        self.clock = ManualClock()
+        self.conn = MemoryConnection(mock, self.clock)
+        self.gcs = self.conn.mav  # the codec the transfers build their messages with
         self.sent: list[str] = []
 
-    def clock(self) -> float:
-        return self.t
+    @property
+    def t(self) -> float:
+        return self.clock()
 
     def send(self, msg) -> None:
         self.sent.append(msg.get_type())
-        for parsed in self.mock_rx.parse_buffer(msg.pack(self.gcs)) or []:
-            self.mock.handle(parsed, self.t)
+        self.conn.mav.send(msg)
 
     def receive(self, timeout_s: float):
-        end = self.t + timeout_s
-        while not self.inbox and self.t < end:
-            self.t = min(end, self.t + 0.01)
-            for out in self.mock.tick(self.t):
-                self.inbox.extend(self.mock_rx_to_gcs(out))
-        return self.inbox.pop(0) if self.inbox else None
-
-    def mock_rx_to_gcs(self, msg) -> list:
-        return self.gcs_rx.parse_buffer(msg.pack(self.mock_tx)) or []
+        self.conn.select(timeout_s)
+        return self.conn.recv_msg()
 
     def run(self, transfer):
         return run_transfer(transfer, send=self.send, receive=self.receive, clock=self.clock)

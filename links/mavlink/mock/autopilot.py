@@ -165,10 +165,10 @@ class MockAutopilot:
     def tick(self, now: float) -> list[Message]:
         """Advance to ``now``: fly, stream telemetry, time out transfers. Returns the
         messages to send now."""
-        dt = max(0.0, now - self._last_tick)
+        dt_s = max(0.0, now - self._last_tick)
         self._last_tick = now
         if self.modes.flying:
-            self._fly(dt, now)
+            self._fly(dt_s, now)
         self.mission_server.tick(now)
         for msg_id in self.rates.due(now):
             msg = self._streamed(msg_id, now)
@@ -182,7 +182,7 @@ class MockAutopilot:
         """A new mission: stop flying the old one."""
         self.modes.flying = False
 
-    def _fly(self, dt: float, now: float) -> None:
+    def _fly(self, dt_s: float, now: float) -> None:
         mission, seq = self.mission_server.mission, self.mission_server.current
         if not 0 <= seq < len(mission):
             return
@@ -190,7 +190,7 @@ class MockAutopilot:
         target = item_target(item, self.here, self.home.alt_amsl_m)
         c = self.config
         self.here, left = step_towards(
-            self.here, target, speed_h_mps=c.speed_h_mps, speed_v_mps=c.speed_v_mps, dt_s=dt
+            self.here, target, speed_h_mps=c.speed_h_mps, speed_v_mps=c.speed_v_mps, dt_s=dt_s
         )
         if left <= c.acceptance_m and item.command != _M.MAV_CMD_NAV_LOITER_UNLIM:
             self._send_at(self.mav.mission_item_reached_encode(seq), now)

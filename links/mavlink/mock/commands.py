@@ -6,8 +6,9 @@ follow the ``COMMAND_ACK`` (a requested message); it changes the :class:`Modes`,
 :class:`~links.mavlink.mock.telemetry.StreamRates` and the mission's current item it
 was given. Anything it does not know is ``MAV_RESULT_UNSUPPORTED``.
 
-Custom modes meaning "fly the mission": ArduPilot AUTO (3); PX4 main mode AUTO (4)
-with sub mode MISSION (4), packed as ``main << 16 | sub << 24``.
+Custom modes meaning "fly the mission": ArduCopter AUTO (``COPTER_MODE_AUTO``, 3); PX4
+main mode AUTO (4) with sub mode MISSION (4), packed as ``main << 16 | sub << 24`` (the
+dialect has no PX4 enums).
 """
 
 from __future__ import annotations
@@ -23,8 +24,9 @@ from links.mavlink.mock.telemetry import StreamRates
 
 _M = dialect
 
-ARDUPILOT_AUTO = 3
-PX4_AUTO_MISSION = (4 << 16) | (4 << 24)
+ARDUPILOT_AUTO = _M.COPTER_MODE_AUTO
+_PX4_MAIN_MODE_AUTO, _PX4_AUTO_SUB_MODE_MISSION = 4, 4
+PX4_AUTO_MISSION = (_PX4_MAIN_MODE_AUTO << 16) | (_PX4_AUTO_SUB_MODE_MISSION << 24)
 
 Reply = tuple[int, list[Message]]
 """A command's ``MAV_RESULT`` and the messages sent after its ``COMMAND_ACK``."""
