@@ -164,3 +164,32 @@ def test_kinematics_reach_the_target_at_the_set_speed() -> None:
         ap.tick(t)
     assert ap.lat_deg == pytest.approx(47.3977420 + 8993e-7, abs=2e-7)
     assert ap.alt_m == pytest.approx(498.0)
+
+
+def test_flight_climbs_in_place_then_reaches_the_item_exactly() -> None:
+    from links.mavlink.items import MissionItem
+    from links.mavlink.mock.flight import Flight, Geodetic, to_enu
+
+    home = Geodetic(-35.363261, 149.165230, 584.0)
+    flight = Flight(home, (0.0, 0.0, 0.0))
+    climb = MissionItem(0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_TAKEOFF, z=30.0)
+    steps = 0
+    while flight.towards(0, climb, speed_h_mps=10.0, speed_v_mps=3.0, dt_s=0.1) > 0:
+        steps += 1
+    assert steps == pytest.approx(100, abs=1)  # 30 m at 3 m/s
+    assert (flight.here.lat_deg, flight.here.lon_deg) == pytest.approx(
+        (home.lat_deg, home.lon_deg), abs=1e-9
+    )
+    assert flight.here.alt_amsl_m == pytest.approx(614.0, abs=1e-6)
+    far = MissionItem(
+        1, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_NAV_WAYPOINT, x=-353542610, y=1491752300, z=650.0
+    )
+    while flight.towards(1, far, speed_h_mps=50.0, speed_v_mps=5.0, dt_s=0.5) > 0:
+        pass
+    assert (flight.here.lat_deg, flight.here.lon_deg) == pytest.approx(
+        (-35.354261, 149.17523), abs=1e-9
+    )
+    assert flight.here.alt_amsl_m == pytest.approx(650.0, abs=1e-6)
+    east, north, _ = to_enu(flight.here, home)
+    # 0.01° of longitude at 35.36° S is 909 m on WGS-84 (908 m on a 6371 km sphere)
+    assert (east, north) == pytest.approx((909.0, 998.6), abs=0.1)

@@ -15,7 +15,7 @@ from links.mavlink.codec import Message, codec, dialect
 from links.mavlink.items import MissionItem
 from links.mavlink.mock.commands import Commands, Modes
 from links.mavlink.mock.config import MockConfig
-from links.mavlink.mock.flight import Geodetic, item_target, offset, step_towards
+from links.mavlink.mock.flight import Flight, Geodetic
 from links.mavlink.mock.missions import MissionServer, Upload
 from links.mavlink.mock.telemetry import (
     StreamRates,
@@ -43,7 +43,7 @@ class MockAutopilot:
         self.mav = codec(config.sysid, _M.MAV_COMP_ID_AUTOPILOT1)
         self.t0 = now
         self.home = Geodetic(config.home_lat_deg, config.home_lon_deg, config.home_alt_m)
-        self.here = offset(self.home, config.start_enu_m)
+        self.flight = Flight(self.home, config.start_enu_m)
         self.modes = Modes()
         self.mission_server = MissionServer(config, self._send_at, on_new_mission=self._land)
         self.rates = StreamRates(config, now)
@@ -88,6 +88,11 @@ class MockAutopilot:
     @flying.setter
     def flying(self, value: bool) -> None:
         self.modes.flying = value
+
+    @property
+    def here(self) -> Geodetic:
+        """Where the mock is."""
+        return self.flight.here
 
     @property
     def lat_deg(self) -> float:
@@ -187,10 +192,9 @@ class MockAutopilot:
         if not 0 <= seq < len(mission):
             return
         item = mission[seq]
-        target = item_target(item, self.here, self.home.alt_amsl_m)
         c = self.config
-        self.here, left = step_towards(
-            self.here, target, speed_h_mps=c.speed_h_mps, speed_v_mps=c.speed_v_mps, dt_s=dt_s
+        left = self.flight.towards(
+            seq, item, speed_h_mps=c.speed_h_mps, speed_v_mps=c.speed_v_mps, dt_s=dt_s
         )
         if left <= c.acceptance_m and item.command != _M.MAV_CMD_NAV_LOITER_UNLIM:
             self._send_at(self.mav.mission_item_reached_encode(seq), now)

@@ -1,10 +1,11 @@
-"""The mock's motion: straight towards a target at set speeds, on the WGS84 ellipsoid.
+"""The mock's motion: straight towards the current item at set speeds.
 
-Positions are geodetic (degrees, metres; the mock treats its heights as AMSL, as the
-rest of the project does). Each step looks at the target in the local ENU frame of the
-current position (``pymap3d.geodetic2enu``), moves at most ``speed_h_mps · dt``
-horizontally and ``speed_v_mps · dt`` vertically along that direction and converts back
-(``pymap3d.enu2geodetic``), so no flat-earth approximation is involved.
+The position is kept as east, north, up metres in the ENU frame about home, where a
+step is plain vector arithmetic; pymap3d (WGS-84) converts an item's target into that
+frame once per item and the position back to latitude, longitude and altitude only when
+it is read. No flat-earth approximation is involved: items are reached exactly, and the
+path between them is a straight line in space (a level leg in the frame rises above the
+ellipsoid by d²/2R with the distance d from home: 8 cm at 1 km).
 """
 
 from __future__ import annotations
@@ -19,6 +20,9 @@ from links.mavlink.items import MissionItem, canonical_frame
 
 _M = dialect
 
+Enu = tuple[float, float, float]
+"""East, north, up, metres."""
+
 
 @dataclass(frozen=True, slots=True)
 class Geodetic:
@@ -29,8 +33,21 @@ class Geodetic:
     alt_amsl_m: float
 
 
-def offset(origin: Geodetic, enu_m: tuple[float, float, float]) -> Geodetic:
-    """The point ``enu_m`` (east, north, up; metres) from ``origin`` in its ENU frame."""
+def to_enu(point: Geodetic, origin: Geodetic) -> Enu:
+    """``point`` in the ENU frame about ``origin``, metres (``pymap3d.geodetic2enu``)."""
+    enu = pymap3d.geodetic2enu(
+        point.lat_deg,
+        point.lon_deg,
+        point.alt_amsl_m,
+        origin.lat_deg,
+        origin.lon_deg,
+        origin.alt_amsl_m,
+    )
+    return float(enu[0]), float(enu[1]), float(enu[2])
+
+
+def to_geodetic(enu_m: Enu, origin: Geodetic) -> Geodetic:
+    """The point ``enu_m`` about ``origin`` (``pymap3d.enu2geodetic``)."""
     if enu_m == (0.0, 0.0, 0.0):
         return origin
     lat, lon, alt = pymap3d.enu2geodetic(*enu_m, origin.lat_deg, origin.lon_deg, origin.alt_amsl_m)
@@ -38,37 +55,31 @@ def offset(origin: Geodetic, enu_m: tuple[float, float, float]) -> Geodetic:
 
 
 def step_towards(
-    here: Geodetic, target: Geodetic, *, speed_h_mps: float, speed_v_mps: float, dt_s: float
-) -> tuple[Geodetic, float]:
-    """One step of straight flight from ``here`` towards ``target`` lasting ``dt_s`` s.
+    here_m: Enu, target_m: Enu, *, speed_h_mps: float, speed_v_mps: float, dt_s: float
+) -> tuple[Enu, float]:
+    """One step of ``dt_s`` s from ``here_m`` towards ``target_m`` (one ENU frame): at
+    most ``speed_h_mps · dt_s`` horizontally and ``speed_v_mps · dt_s`` vertically.
 
     Returns:
-        the new position (``target`` itself once both steps reach it) and the distance
+        the new position (``target_m`` itself once both steps reach it) and the distance
         still to go, ``hypot(horizontal left, vertical left)``, metres.
     """
-    east, north, up = (
-        float(v)
-        for v in pymap3d.geodetic2enu(
-            target.lat_deg,
-            target.lon_deg,
-            target.alt_amsl_m,
-            here.lat_deg,
-            here.lon_deg,
-            here.alt_amsl_m,
-        )
-    )
+    east, north, up = (t - h for t, h in zip(target_m, here_m, strict=True))
     horiz = math.hypot(east, north)
     step_h = min(horiz, speed_h_mps * max(0.0, dt_s))
     step_v = min(abs(up), speed_v_mps * max(0.0, dt_s))
-    left = math.hypot(horiz - step_h, abs(up) - step_v)
     if step_h == horiz and step_v == abs(up):
-        return target, 0.0
+        return target_m, 0.0
     scale = step_h / horiz if horiz > 0 else 0.0
-    moved = offset(here, (east * scale, north * scale, math.copysign(step_v, up)))
-    return moved, left
+    moved = (
+        here_m[0] + east * scale,
+        here_m[1] + north * scale,
+        here_m[2] + math.copysign(step_v, up),
+    )
+    return moved, math.hypot(horiz - step_h, abs(up) - step_v)
 
 
-def item_target(item: MissionItem, here: Geodetic, home_alt_amsl_m: float) -> Geodetic:
+def item_target(item: MissionItem, here: Geodetic, home: Geodetic) -> Geodetic:
     """Where ``item`` sends the vehicle: its position (``here``'s when it gives 0, 0) at
     its altitude, relative to home in ``MAV_FRAME_GLOBAL_RELATIVE_ALT`` (and its INT
     twin), AMSL otherwise."""
@@ -76,4 +87,41 @@ def item_target(item: MissionItem, here: Geodetic, home_alt_amsl_m: float) -> Ge
     if item.x == 0 and item.y == 0:
         lat, lon = here.lat_deg, here.lon_deg
     relative = canonical_frame(item.frame) == _M.MAV_FRAME_GLOBAL_RELATIVE_ALT
-    return Geodetic(lat, lon, item.z + (home_alt_amsl_m if relative else 0.0))
+    return Geodetic(lat, lon, item.z + (home.alt_amsl_m if relative else 0.0))
+
+
+class Flight:
+    """Where the mock is, and its motion towards one item after another.
+
+    Args:
+        home: the origin of the ENU frame.
+        start_enu_m: the first position, metres about home.
+    """
+
+    def __init__(self, home: Geodetic, start_enu_m: Enu) -> None:
+        self.home = home
+        self.enu_m: Enu = (float(start_enu_m[0]), float(start_enu_m[1]), float(start_enu_m[2]))
+        self._here: Geodetic | None = None
+        self._target: tuple[tuple[int, MissionItem], Enu] | None = None
+
+    @property
+    def here(self) -> Geodetic:
+        """The position, geodetic (converted when it changed)."""
+        if self._here is None:
+            self._here = to_geodetic(self.enu_m, self.home)
+        return self._here
+
+    def towards(
+        self, seq: int, item: MissionItem, *, speed_h_mps: float, speed_v_mps: float, dt_s: float
+    ) -> float:
+        """Fly ``dt_s`` s towards item ``seq``; return the distance left, metres."""
+        key = (seq, item)
+        if self._target is None or self._target[0] != key:
+            target = item_target(item, self.here, self.home)
+            self._target = (key, to_enu(target, self.home))
+        moved, left = step_towards(
+            self.enu_m, self._target[1], speed_h_mps=speed_h_mps, speed_v_mps=speed_v_mps, dt_s=dt_s
+        )
+        if moved != self.enu_m:
+            self.enu_m, self._here = moved, None
+        return left
