@@ -64,12 +64,27 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, replace
-from typing import Any
 
 import numpy as np
 
 from planner.core import agreement as ag
+from planner.core.message import Message, Share
 from planner.core.objectives import Problem
+
+__all__ = [
+    "DsspaConfig",
+    "Fused",
+    "Message",
+    "NodeState",
+    "Share",
+    "advance",
+    "distance",
+    "fuse",
+    "init_state",
+    "preconditioner",
+    "step",
+    "target_estimate",
+]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -120,112 +135,6 @@ class DsspaConfig:
     def alpha(self, round: int) -> float:
         """α(t) = α0 / sqrt(t + 1)."""
         return self.alpha0 / math.sqrt(round + 1.0)
-
-
-@dataclass(frozen=True)
-class Share:
-    """Running sums σ_{j→i} of the mass j has ever sent to i: vector part and weight."""
-
-    z: np.ndarray
-    y: float
-
-
-@dataclass(frozen=True)
-class Message:
-    """What a node broadcasts after its round-``round`` step.
-
-    Attributes:
-        sender: node id.
-        round: the round that produced it (it is absorbed in round ``round + 1``).
-        x: the sender's estimate x_j ``(n,)`` (wrapped), for disagreement.
-        shares: ``{receiver: Share}`` running sums, one per out-neighbour.
-        heard: ids whose messages the sender absorbed in this round (acknowledgements).
-        converged: the sender's local convergence flag.
-        best: the smallest-id proposal the sender knows of.
-        committed: whether the sender has committed ``best``.
-    """
-
-    sender: int
-    round: int
-    x: np.ndarray
-    shares: Mapping[int, Share]
-    heard: tuple[int, ...]
-    converged: bool
-    best: ag.Proposal | None
-    committed: bool
-
-    def to_body(self) -> dict[str, Any]:
-        """JSON-ready body (``x`` first-class, as the mesh wire format expects)."""
-        return {
-            "x": list(self.x),
-            "shares": {str(k): {"z": list(s.z), "y": s.y} for k, s in sorted(self.shares.items())},
-            "heard": list(self.heard),
-            "converged": self.converged,
-            "best": None
-            if self.best is None
-            else {"proposer": self.best.proposer, "plan": list(self.best.plan)},
-            "committed": self.committed,
-        }
-
-    @classmethod
-    def from_body(cls, sender: int, round: int, body: Mapping[str, Any], dim: int) -> Message:
-        """Validate a received body (strict: unknown keys, shapes and types are errors)."""
-        keys = {"x", "shares", "heard", "converged", "best", "committed"}
-        if set(body) != keys:
-            raise ValueError(f"message body keys {sorted(body)} != {sorted(keys)}")
-
-        def vec(v: Any, what: str) -> tuple[float, ...]:
-            if not isinstance(v, list) or len(v) != dim:
-                raise ValueError(f"{what} must be a list of {dim} numbers")
-            out = tuple(_finite(e, what) for e in v)
-            return out
-
-        shares: dict[int, Share] = {}
-        if not isinstance(body["shares"], dict):
-            raise ValueError("shares must be an object")
-        for k, s in body["shares"].items():
-            if not isinstance(s, dict) or set(s) != {"z", "y"}:
-                raise ValueError("a share must be {z, y}")
-            shares[int(k)] = Share(np.array(vec(s["z"], "share z")), _finite(s["y"], "share y"))
-        heard = body["heard"]
-        if not isinstance(heard, list) or not all(_is_int(h) for h in heard):
-            raise ValueError("heard must be a list of ids")
-        best = body["best"]
-        prop = None
-        if best is not None:
-            if not isinstance(best, dict) or set(best) != {"proposer", "plan"}:
-                raise ValueError("best must be null or {proposer, plan}")
-            plan = best["plan"]
-            if (
-                not _is_int(best["proposer"])
-                or not isinstance(plan, list)
-                or len(plan) != dim
-                or not all(_is_int(p) for p in plan)
-            ):
-                raise ValueError("best has a bad proposer or plan")
-            prop = ag.Proposal(int(best["proposer"]), tuple(int(p) for p in plan))
-        if not isinstance(body["converged"], bool) or not isinstance(body["committed"], bool):
-            raise ValueError("converged and committed must be booleans")
-        return cls(
-            sender=sender,
-            round=round,
-            x=np.array(vec(body["x"], "x")),
-            shares=shares,
-            heard=tuple(int(h) for h in heard),
-            converged=body["converged"],
-            best=prop,
-            committed=body["committed"],
-        )
-
-
-def _finite(v: Any, what: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise ValueError(f"{what} must be finite numbers")
-    return float(v)
-
-
-def _is_int(v: Any) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
 
 
 @dataclass(frozen=True)

@@ -1,15 +1,15 @@
 """In-process simulation: N node states through :func:`planner.core.dsspa.step` over a schedule.
 
 Round t: every node alive at t absorbs the round t − 1 messages that the schedule
-delivers to it (:meth:`planner.core.graphs.Schedule.delivers`, decided by the message's round),
-steps, and broadcasts. The run stops when every surviving node has committed, or at
+delivers to it (decided by the message's round), steps, and broadcasts. Which messages
+those are is :class:`planner.runtime.rounds.RoundBook`'s rule, the one the onboard node
+follows too. The run stops when every surviving node has committed, or at
 ``max_rounds``. Nothing here reads clocks or writes anything; progress goes to an
 optional callback.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -19,7 +19,9 @@ import numpy as np
 from planner.assemble import Overrides, build_epoch
 from planner.core import agreement as ag
 from planner.core import dsspa, graphs
+from planner.core.message import StateMessage
 from planner.core.objectives import Problem
+from planner.runtime.rounds import RoundBook, body_size
 from planner.scenario import Scenario
 
 SUCCESS = 0
@@ -79,8 +81,9 @@ class SimulationResult:
         disagreement: max relative distance of a surviving node's estimate to ``x``
             (to the lowest id's estimate if nothing was committed).
         messages: messages delivered.
-        message_bytes: bytes of the JSON bodies delivered (``Message.to_body``),
-            only counted when ``count_bytes``.
+        message_bytes: bytes of the ``state`` bodies delivered
+            (:class:`~planner.core.message.StateMessage`, as a node sends them), only
+            counted when ``count_bytes``.
         traces: per-round records, or ``None`` when ``record`` is off.
     """
 
@@ -147,6 +150,7 @@ def simulate(
     states = {
         i: dsspa.init_state(problem, i, None if x0_by_id is None else x0_by_id[i]) for i in ids
     }
+    books = {i: RoundBook(i, schedule.neighbours(i), schedule) for i in ids}
     outbox: dict[int, dsspa.Message] = {}
     rec_local, rec_gest, rec_gtrue, rec_dis, rec_conv, rec_comm = [], [], [], [], [], []
     col = {i: k for k, i in enumerate(ids)}
@@ -161,17 +165,17 @@ def simulate(
         loc = np.full(len(ids), math.nan)
         fused: dict[int, dsspa.Fused] = {}
         for i in alive:
-            inbox = []
-            for j in schedule.neighbours(i):
-                m = outbox.get(j)
-                if m is not None and schedule.delivers(j, i, m.round):
-                    inbox.append(m)
-                    delivered += 1
-                    if count_bytes:
-                        key = (j, m.round)
-                        if key not in byte_cache:
-                            byte_cache[key] = len(_json(m))
-                        nbytes += byte_cache[key]
+            book = books[i]
+            for j in book.expected(t):  # what the schedule delivers (the node waits for it)
+                m = outbox[j]
+                book.file(m)
+                delivered += 1
+                if count_bytes:
+                    key = (j, m.round)
+                    if key not in byte_cache:
+                        byte_cache[key] = body_size(StateMessage(m, ids).to_body())
+                    nbytes += byte_cache[key]
+            inbox = book.inbox(t)
             if not batch:
                 states[i], new_out[i] = dsspa.step(
                     states[i], inbox, t, problem=problem, config=config
@@ -261,10 +265,6 @@ def simulate(
         message_bytes=nbytes,
         traces=traces,
     )
-
-
-def _json(m: dsspa.Message) -> bytes:
-    return json.dumps(m.to_body(), separators=(",", ":")).encode()
 
 
 def _spread(xs: list[np.ndarray]) -> float:

@@ -1,0 +1,190 @@
+"""The DSSPA state message: what a node broadcasts each round, and its JSON body.
+
+One owner for the schema of the body of a mesh ``state`` message. :class:`Message` is
+what :func:`planner.core.dsspa.step` returns; :class:`StateMessage` adds what the runtime
+needs around it (the epoch's member list and the ``final`` flag) and is the body that
+travels, the body that is validated on receipt, and the body whose size the simulation
+and the node count. The envelope around it (mission, sender, round, seq, tag) is the mesh's.
+
+Body (compact JSON, every number finite)::
+
+    {"x": [n floats], "shares": {"<receiver>": {"z": [n floats], "y": float}, ...},
+     "heard": [ids], "converged": bool,
+     "best": null | {"proposer": id, "plan": [n ints]}, "committed": bool,
+     "epoch": [member ids], "final": bool}
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from planner.core import agreement as ag
+
+MESSAGE_KEYS = frozenset({"x", "shares", "heard", "converged", "best", "committed"})
+"""The fields of :meth:`Message.to_body`."""
+STATE_KEYS = MESSAGE_KEYS | {"epoch", "final"}
+"""The fields of a ``state`` body (:meth:`StateMessage.to_body`)."""
+
+
+@dataclass(frozen=True)
+class Share:
+    """Running sums σ_{j→i} of the mass j has ever sent to i: vector part and weight."""
+
+    z: np.ndarray
+    y: float
+
+
+@dataclass(frozen=True)
+class Message:
+    """What a node broadcasts after its round-``round`` step.
+
+    Attributes:
+        sender: node id.
+        round: the round that produced it (it is absorbed in round ``round + 1``).
+        x: the sender's estimate x_j ``(n,)`` (wrapped), for disagreement.
+        shares: ``{receiver: Share}`` running sums, one per out-neighbour.
+        heard: ids whose messages the sender absorbed in this round (acknowledgements).
+        converged: the sender's local convergence flag.
+        best: the smallest-id proposal the sender knows of.
+        committed: whether the sender has committed ``best``.
+    """
+
+    sender: int
+    round: int
+    x: np.ndarray
+    shares: Mapping[int, Share]
+    heard: tuple[int, ...]
+    converged: bool
+    best: ag.Proposal | None
+    committed: bool
+
+    def to_body(self) -> dict[str, Any]:
+        """JSON-ready body (``x`` first-class, as the mesh wire format expects)."""
+        return {
+            "x": list(self.x),
+            "shares": {str(k): {"z": list(s.z), "y": s.y} for k, s in sorted(self.shares.items())},
+            "heard": list(self.heard),
+            "converged": self.converged,
+            "best": None
+            if self.best is None
+            else {"proposer": self.best.proposer, "plan": list(self.best.plan)},
+            "committed": self.committed,
+        }
+
+    @classmethod
+    def from_body(
+        cls, sender: int, round: int, body: Mapping[str, Any], dim: int | None = None
+    ) -> Message:
+        """Validate a received body (strict: unknown keys, shapes and types are errors).
+
+        ``dim`` is the expected length of every vector; None takes it from ``x`` (at
+        least 1), so that a body of another epoch's problem can be read too.
+
+        Raises:
+            ValueError: the body does not follow the schema.
+        """
+        if set(body) != MESSAGE_KEYS:
+            raise ValueError(f"message body keys {sorted(body)} != {sorted(MESSAGE_KEYS)}")
+        x = body["x"]
+        if dim is None:
+            dim = len(x) if isinstance(x, list) and x else -1
+
+        def vec(v: Any, what: str) -> tuple[float, ...]:
+            if not isinstance(v, list) or len(v) != dim:
+                raise ValueError(f"{what} must be a list of {dim} numbers")
+            return tuple(_finite(e, what) for e in v)
+
+        shares: dict[int, Share] = {}
+        if not isinstance(body["shares"], dict):
+            raise ValueError("shares must be an object")
+        for k, s in body["shares"].items():
+            if not isinstance(s, dict) or set(s) != {"z", "y"}:
+                raise ValueError("a share must be {z, y}")
+            shares[int(k)] = Share(np.array(vec(s["z"], "share z")), _finite(s["y"], "share y"))
+        heard = body["heard"]
+        if not isinstance(heard, list) or not all(_is_int(h) for h in heard):
+            raise ValueError("heard must be a list of ids")
+        if not isinstance(body["converged"], bool) or not isinstance(body["committed"], bool):
+            raise ValueError("converged and committed must be booleans")
+        return cls(
+            sender=sender,
+            round=round,
+            x=np.array(vec(x, "x")),
+            shares=shares,
+            heard=tuple(int(h) for h in heard),
+            converged=body["converged"],
+            best=_proposal(body["best"], dim),
+            committed=body["committed"],
+        )
+
+
+@dataclass(frozen=True)
+class StateMessage:
+    """The body of a mesh ``state`` message: a DSSPA message in its epoch.
+
+    Attributes:
+        message: the DSSPA message (sender and round travel in the envelope).
+        epoch: the sorted member list of the epoch the message belongs to (``"epoch"``).
+        final: the sender's last message of the epoch: it has committed and steps no more.
+    """
+
+    message: Message
+    epoch: tuple[int, ...]
+    final: bool = False
+
+    def to_body(self) -> dict[str, Any]:
+        """The JSON-ready body (the fields of :meth:`Message.to_body`, then epoch, final)."""
+        body = self.message.to_body()
+        body["epoch"] = list(self.epoch)
+        body["final"] = self.final
+        return body
+
+    @classmethod
+    def from_body(
+        cls, sender: int, round: int, body: Mapping[str, Any], dim: int | None = None
+    ) -> StateMessage:
+        """Validate a received ``state`` body (see :meth:`Message.from_body` for ``dim``).
+
+        Raises:
+            ValueError: the body does not follow the schema.
+        """
+        if set(body) != STATE_KEYS:
+            raise ValueError(f"state body keys {sorted(body)} != {sorted(STATE_KEYS)}")
+        epoch, final = body["epoch"], body["final"]
+        if not isinstance(epoch, list) or not epoch or not all(_is_int(m) for m in epoch):
+            raise ValueError("epoch must be a non-empty list of member ids")
+        if not isinstance(final, bool):
+            raise ValueError("final must be a boolean")
+        rest = {k: v for k, v in body.items() if k in MESSAGE_KEYS}
+        return cls(Message.from_body(sender, round, rest, dim), tuple(epoch), final)
+
+
+def _proposal(best: Any, dim: int) -> ag.Proposal | None:
+    if best is None:
+        return None
+    if not isinstance(best, dict) or set(best) != {"proposer", "plan"}:
+        raise ValueError("best must be null or {proposer, plan}")
+    plan = best["plan"]
+    if (
+        not _is_int(best["proposer"])
+        or not isinstance(plan, list)
+        or len(plan) != dim
+        or not all(_is_int(p) for p in plan)
+    ):
+        raise ValueError("best has a bad proposer or plan")
+    return ag.Proposal(int(best["proposer"]), tuple(int(p) for p in plan))
+
+
+def _finite(v: Any, what: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise ValueError(f"{what} must be finite numbers")
+    return float(v)
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
