@@ -1,0 +1,67 @@
+"""What a node is told besides the scenario: ``parallax node``'s options as one value."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from planner.assemble import Overrides
+
+
+@dataclass(frozen=True)
+class NodeOptions:
+    """Everything a node needs besides the scenario file's content.
+
+    Attributes:
+        node_id: this UAV's id.
+        listen: Zenoh endpoints to listen on (loopback by default).
+        connect: Zenoh endpoints of other members to connect to.
+        vehicle: MAVLink URL of the autopilot, or None (simulation: no upload).
+        backend: ``pymavlink`` or ``mavsdk``.
+        altitude_frame: ``relative`` (to home) or ``amsl``.
+        position_source: ``scenario`` (plan from the scenario's positions, as
+            ``parallax plan`` does) or ``vehicle`` (from the vehicle's reported position).
+        key: pre-shared mission key, or None.
+        state_dir: where the committed plan is stored.
+        objective, link_loss, seed: overrides of the scenario (as ``parallax plan``'s).
+        join_timeout_s: how long to wait for the other members at start.
+        round_timeout_s: how long to wait for a round's expected messages.
+        peer_timeout_s: silence after which a member without liveliness is lost.
+        round_period_s: least wall time of a round (pacing, e.g. to spare the radio);
+            0 runs rounds as fast as the messages arrive. It never changes the plan.
+        status_period_s: period of the status messages.
+        max_rounds: round limit per epoch (default: the scenario's).
+        zenoh_config_file: a JSON5 Zenoh configuration for the field (endpoints unchecked).
+        allow_non_loopback: accept non-loopback endpoints.
+    """
+
+    node_id: int
+    listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
+    connect: tuple[str, ...] = ()
+    vehicle: str | None = None
+    backend: str = "pymavlink"
+    altitude_frame: str = "relative"
+    position_source: str = "scenario"
+    key: bytes | None = field(default=None, repr=False)
+    state_dir: Path = Path("parallax-state")
+    objective: str | None = None
+    link_loss: float | None = None
+    seed: int | None = None
+    join_timeout_s: float = 30.0
+    round_timeout_s: float = 2.0
+    peer_timeout_s: float = 3.0
+    round_period_s: float = 0.0
+    status_period_s: float = 0.25
+    max_rounds: int | None = None
+    zenoh_config_file: Path | None = None
+    allow_non_loopback: bool = False
+
+    @property
+    def overrides(self) -> Overrides:
+        """The scenario overrides, as ``parallax plan`` takes them."""
+        return Overrides(
+            objective=self.objective,
+            link_loss=self.link_loss,
+            seed=self.seed,
+            max_rounds=self.max_rounds,
+        )

@@ -1,0 +1,287 @@
+"""The node as an asyncio service: its life, its task group, signals, and closing.
+
+One task group holds the planner's life (vehicle, join, epochs, store, upload), the
+status publisher and the signal watcher; the node then keeps reporting until it is
+stopped (SIGINT, SIGTERM or :meth:`Node.request_stop`). The transports come from
+factories, so the same node runs over Zenoh and MAVLink in the field, and in one
+process over the memory mesh in tests.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import signal
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from links.mesh.bus import Bus, MeshConfig
+from links.mesh.errors import MeshError
+from planner.assemble import Epoch, build_epoch, build_schedule
+from planner.errors import PlannerError, ScenarioError
+from planner.runtime.node.epoch import EpochRunner, Outcome
+from planner.runtime.node.membership import Membership, join
+from planner.runtime.node.mesh import ScheduleLinks, mesh_config
+from planner.runtime.node.options import NodeOptions
+from planner.runtime.node.status import NodeStatus, StatusPublisher
+from planner.runtime.node.store import plan_digest, plan_document, store_plan
+from planner.runtime.node.vehicle import VehicleAdapter, start_positions
+from planner.scenario import Scenario
+
+log = logging.getLogger("parallax.node")
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+
+
+class Node:
+    """One UAV's planner: owns the bus, the vehicle link and the planning state.
+
+    Args:
+        scenario: the whole formation's scenario.
+        options: this node's options.
+        bus_factory: opens the mesh (a Zenoh session, or a ``MemoryNetwork.attach``).
+        vehicle_factory: opens the vehicle link; None plans without a vehicle.
+        clock: the running event loop's clock (its timers bound every wait).
+        signals: stop on SIGINT and SIGTERM (off for nodes sharing a process).
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        options: NodeOptions,
+        *,
+        bus_factory: Callable[[MeshConfig], Bus],
+        vehicle_factory: Callable[[], Any] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        signals: bool = True,
+    ) -> None:
+        if options.node_id not in scenario.uav_ids:
+            raise ScenarioError("--id", f"UAV {options.node_id} is not in the scenario")
+        self.scenario = scenario
+        self.options = options
+        self.me = options.node_id
+        self._bus_factory = bus_factory
+        self._clock = clock
+        self._signals = signals
+        self.status = NodeStatus(started_s=clock(), members=sorted(scenario.uav_ids))
+        self.membership = Membership(self.me, scenario.uav_ids)
+        self.vehicle = (
+            None if vehicle_factory is None else VehicleAdapter(vehicle_factory, options, scenario)
+        )
+        self.bus: Bus | None = None
+        self.runner: EpochRunner | None = None
+        self.plan_path: Path | None = None
+        self.plan_doc: dict[str, Any] | None = None
+        self._stop = asyncio.Event()
+        self._publisher = StatusPublisher(self.status, options.status_period_s)
+        self._start_enu: list[float] | None = None
+
+    # -- public --------------------------------------------------------------------
+
+    def request_stop(self) -> None:
+        """Stop the node, as SIGINT or SIGTERM do."""
+        self._stop.set()
+
+    @property
+    def vehicle_expected(self) -> bool:
+        return self.vehicle is not None
+
+    async def run(self) -> int:
+        """The node's whole life; returns the process exit status."""
+        try:
+            async with asyncio.TaskGroup() as tg:
+                tg.create_task(self._watch_signals())
+                main = tg.create_task(self._life())
+                tg.create_task(self._publisher.run(self._refresh_status, self._info, self._stop))
+                await main
+                if self.status.error is None:
+                    await self._stop.wait()  # keep reporting status until told to stop
+                self._stop.set()
+        finally:
+            await self._close()
+        ok = self.status.error is None and self.status.committed
+        if self.vehicle_expected:
+            ok = ok and bool(self.status.verified)
+        return EXIT_OK if ok else EXIT_FAILED
+
+    # -- life ----------------------------------------------------------------------
+
+    async def _life(self) -> None:
+        try:
+            await self._life_steps()
+        except (PlannerError, MeshError) as exc:
+            self._fail(str(exc))
+        except Exception as exc:  # a bug: report it, keep the process alive for status
+            log.exception("node %d failed", self.me)
+            self._fail(f"{type(exc).__name__}: {exc}")
+
+    def _fail(self, message: str) -> None:
+        log.error("UAV %d: %s", self.me, message)
+        self.status.error = message
+        self.status.phase = "failed"
+
+    async def _life_steps(self) -> None:
+        own_position = await self._connect_vehicle()
+        if self.options.position_source == "vehicle":
+            if own_position is None:
+                raise PlannerError("position_source is 'vehicle' but no vehicle is configured")
+            self._start_enu = [float(v) for v in own_position]
+        if not await self._join():
+            return
+        current = None
+        if self._start_enu is not None:
+            assert self.bus is not None
+            current = await start_positions(
+                self.bus,
+                self.me,
+                self._start_enu,
+                set(self.scenario.uav_ids) - {self.me},
+                timeout_s=self.options.join_timeout_s,
+                clock=self._clock,
+                stop=self._stop,
+            )
+        epoch = await self._plan(current)
+        if epoch is not None:
+            await self._commit_and_upload(epoch)
+
+    async def _connect_vehicle(self) -> np.ndarray | None:
+        if self.vehicle is None:
+            return None
+        self.status.phase = "connecting"
+        return await self.vehicle.connect()
+
+    async def _join(self) -> bool:
+        """Open the mesh and wait for every member; False if stopped first."""
+        self.status.phase = "joining"
+        schedule = build_schedule(
+            self.scenario, seed=self.options.seed, drop_probability=self.options.link_loss
+        )
+        links = ScheduleLinks(schedule)
+        config = mesh_config(self.scenario, self.options, links)
+        self.bus = bus = await asyncio.to_thread(self._bus_factory, config)
+        bus.set_info(self._info())
+        self.runner = EpochRunner(
+            bus,
+            self.options,
+            self.status,
+            self.membership,
+            links,
+            clock=self._clock,
+            stop=self._stop,
+        )
+        peers = config.members - {self.me}
+        if not await join(bus, peers, self.options.join_timeout_s, self._clock, self._stop):
+            return False
+        self.status.joined_s = self._clock()
+        log.info("UAV %d: all %d members joined", self.me, len(config.members))
+        return True
+
+    async def _plan(self, current: dict[int, np.ndarray] | None) -> Epoch | None:
+        """Run epochs until one commits; None if stopped first.
+
+        Raises:
+            PlannerError: this node was left out, or an epoch ran out of rounds.
+        """
+        assert self.runner is not None
+        while not self._stop.is_set():
+            epoch = build_epoch(
+                self.scenario,
+                self.membership.members,
+                self.membership.epoch_number,
+                self.options.overrides,
+                current_by_id=current,
+            )
+            outcome = await self.runner.run(epoch)
+            if outcome is Outcome.COMMITTED:
+                return epoch
+            if outcome is Outcome.STOPPED:
+                return None
+            if outcome is Outcome.EXCLUDED:
+                raise PlannerError(f"UAV {self.me} was left out of the formation by its peers")
+        return None
+
+    async def _commit_and_upload(self, epoch: Epoch) -> None:
+        assert self.runner is not None and self.runner.commit_state is not None
+        committed = self.runner.commit_state.agreement.committed
+        assert committed is not None
+        doc = plan_document(epoch, committed.x(), self.status.commit_round, self.me)
+        doc["plan_digest"] = plan_digest(committed.plan)
+        self.plan_doc = doc
+        self.plan_path = store_plan(self.options.state_dir, self.scenario.name, self.me, doc)
+        log.info("UAV %d: plan stored in %s", self.me, self.plan_path)
+        if self.vehicle is None:
+            self.status.phase = "committed"
+            return
+        self.status.phase = "uploading"
+        try:
+            items = await self.vehicle.upload(doc)
+        except PlannerError:
+            self.status.verified = False
+            raise
+        self.status.verified = True
+        self.status.phase = "verified"
+        log.info("UAV %d: %d mission items uploaded and verified", self.me, items)
+
+    # -- reporting -------------------------------------------------------------------
+
+    def _info(self) -> dict[str, Any]:
+        """What the node answers on its info queryable (the ground station asks for it)."""
+        return {
+            "vehicle_state": None if self.vehicle is None else self.vehicle.info,
+            "start_enu_m": self._start_enu,
+            "plan": self.plan_doc,
+            "node": self.me,
+            "mission": self.scenario.name,
+            "members": sorted(self.scenario.uav_ids),
+            "vehicle": self.options.vehicle,
+            "backend": self.options.backend,
+            "objective": self.options.objective or self.scenario.objective.name,
+        }
+
+    def _refresh_status(self) -> Bus | None:
+        """Bring the traffic counters and the global cost up to date; the open bus."""
+        bus = self.bus
+        if bus is None or bus.closed:
+            return None
+        st = self.status
+        if self.runner is not None:
+            st.rejected = self.runner.rejections()
+            cost = self.runner.global_cost()
+            if cost is not None:
+                st.global_cost = cost
+        inbox = bus.stats().inbox
+        st.received = {
+            "messages": inbox.messages_received,
+            "bytes": inbox.bytes_received,
+            "filtered": inbox.filtered,
+            "accepted": inbox.accepted,
+        }
+        return bus
+
+    # -- signals and closing -----------------------------------------------------------
+
+    async def _watch_signals(self) -> None:
+        loop = asyncio.get_running_loop()
+        installed = []
+        for sig in (signal.SIGINT, signal.SIGTERM) if self._signals else ():
+            with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
+                loop.add_signal_handler(sig, self._stop.set)
+                installed.append(sig)
+        try:
+            await self._stop.wait()
+            log.info("UAV %d: stopping", self.me)
+        finally:
+            for sig in installed:
+                loop.remove_signal_handler(sig)
+
+    async def _close(self) -> None:
+        if self.bus is not None:
+            await asyncio.to_thread(self.bus.close)
+        if self.vehicle is not None:
+            await self.vehicle.close()
