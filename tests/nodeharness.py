@@ -1,10 +1,15 @@
-"""Real node processes on loopback for tests: start, watch from the ground, stop by PID."""
+"""Real node processes on loopback for tests: start, watch from the ground, stop by PID.
+
+Every wait is on the mesh: :meth:`NodeFormation.wait` reads the nodes' status messages
+as they arrive (the observer blocks on its inbox) until a condition holds, with a
+generous deadline only as a guard against a hang.
+"""
 
 from __future__ import annotations
 
 import json
+import os
 import sys
-import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
@@ -127,17 +132,6 @@ class NodeFormation:
 
 
 def _env() -> dict[str, str]:
-    import os
-
     env = dict(os.environ)
     env.pop("PARALLAX_MISSION_KEY", None)
     return env
-
-
-def wait_for(predicate: Callable[[], bool], timeout: float, every: float = 0.05) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(every)
-    return predicate()

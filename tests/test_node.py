@@ -1,185 +1,297 @@
-"""The onboard node as real processes on a real Zenoh mesh (no vehicles: simulation mode).
+"""The onboard node's logic, in process: real nodes on the memory mesh, a virtual clock.
 
-Each test starts one ``parallax node`` process per UAV on loopback and watches their
-status messages from this process, as a ground station would.
+Each test runs one :class:`~planner.runtime.node.Node` per UAV in this process
+(:mod:`inprocess`): the same code as ``parallax node``, the same wire bytes, validation
+and link model as over Zenoh, but no sockets, and timeouts that cost no wall time. A run
+is deterministic, so the plans are compared bit for bit with the in-process simulation
+(``parallax plan``). Real processes over Zenoh: ``test_node_processes.py``.
 """
 
 from __future__ import annotations
 
+import asyncio
 import json
-import os
-import secrets
-import signal
-import time
+from pathlib import Path
 
 import numpy as np
 import pytest
-from nodeharness import SCENARIOS, NodeFormation, wait_for
-from sockcheck import multicast_groups, violations
+from inprocess import Formation
 
-from links.mesh.wire import WIRE_VERSION, canonical
-from planner.runtime.simulate import run_scenario
+from links.mesh.bus import MeshConfig
+from links.mesh.keys import MissionKeys
+from links.mesh.wire import WIRE_VERSION, Envelope, canonical
+from planner.assemble import Overrides, build_epoch, build_schedule
+from planner.core import dsspa
+from planner.core.message import StateMessage
+from planner.runtime.node import EXIT_FAILED, EXIT_OK
+from planner.runtime.simulate import run_scenario, simulate
+from planner.scenario import Scenario, load_scenario
 
-pytestmark = pytest.mark.slow
-
-DONE = ("committed", "stopped")
-
-
-def _assert_same_plan(form: NodeFormation, ids, expected_x):
-    plans = {uid: form.plan(uid) for uid in ids}
-    xs = {json.dumps(p["x"]) for p in plans.values()}
-    assert len(xs) == 1, "nodes committed different plans"
-    x = np.array(next(iter(plans.values()))["x"])
-    np.testing.assert_allclose(x, expected_x, rtol=1e-9, atol=0)
-    return plans
+SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"
+KEY = bytes.fromhex("5a" * 32)
 
 
-def test_zenoh_plan_equals_in_process_plan_under_asymmetric_loss(tmp_path):
-    """Nine processes, crlb objective, 30 % independent drops per round and direction."""
-    path = SCENARIOS / "paper-exp2.toml"
-    args = ["--objective", "crlb", "--link-loss", "0.3", "--seed", "7"]
-    with NodeFormation(path, tmp_path, extra=args) as form:
-        ok = form.wait(lambda o: form.all_phase(DONE), 240.0)
-        assert ok, form.logs()
-        expected = run_scenario(
-            form.scenario, objective="crlb", link_loss=0.3, seed=7, record=False
-        )
-        assert expected.result.x is not None
-        plans = _assert_same_plan(form, form.scenario.uav_ids, expected.result.x)
-        st = form.observer.statuses
+def _x(plan: dict) -> list[float]:
+    return plan["x"]
+
+
+def _as_floats(x: np.ndarray) -> list[float]:
+    return [float(v) for v in x]
+
+
+def _epoch_plan(scenario: Scenario, members, number: int, **overrides) -> list[float]:
+    """What the in-process simulation commits for the epoch of ``members``."""
+    epoch = build_epoch(scenario, members, number, Overrides(**overrides))
+    result = simulate(
+        epoch.problem, epoch.schedule, epoch.config, max_rounds=epoch.max_rounds, record=False
+    )
+    assert result.x is not None
+    return _as_floats(result.x)
+
+
+@pytest.mark.parametrize(
+    ("name", "flags"),
+    [
+        ("paper-exp2", {"objective": "crlb", "link_loss": 0.3, "seed": 7}),
+        ("altitude-exp1", {"link_loss": 0.2, "seed": 2}),
+    ],
+)
+def test_under_link_loss_every_node_commits_the_simulations_plan_bit_for_bit(tmp_path, name, flags):
+    scenario = load_scenario(SCENARIOS / f"{name}.toml")
+    form = Formation(scenario, tmp_path, **flags)
+    form.run(until=lambda f: f.all_phase("committed"))
+    expected = run_scenario(scenario, record=False, **flags).result
+    assert expected.x is not None
+    for uid in form.ids:
+        plan, st = form.plan(uid), form.status(uid)
+        assert _x(plan) == _as_floats(expected.x), uid
+        assert plan["members"] == list(form.ids) and plan["epoch"] == 0
         # the link model really dropped messages, and no round timed out before the
-        # commit (else the graphs would differ from the simulation's)
-        assert all(st[i]["rejected"]["dropped_by_link_model"] > 0 for i in st)
-        assert all(st[i]["timeouts_to_commit"] == 0 for i in st)
-        assert all(plans[i]["objective"] == "crlb" for i in plans)
-    assert all(code == 0 for code in form.exit_codes.values()), form.exit_codes
+        # commit (else the round graphs would not be the simulation's)
+        assert st.rejected["dropped_by_link_model"] > 0
+        assert st.timeouts_to_commit == 0
+        assert st.committed and st.plan_digest == plan["plan_digest"]
+    assert form.exit_codes == dict.fromkeys(form.ids, EXIT_OK)
+    assert all(form.status(i).phase == "stopped" for i in form.ids)  # the last word
 
 
-def _adversary_shots(form: NodeFormation, captured: dict) -> list[tuple[str, str, bytes]]:
-    """Bad messages for every member's keys: each node hears some of them."""
-    keys = form.bus.keys
-    shots = []
-    for uid in form.scenario.uav_ids:
-        state = keys.key("state", uid)
-        status = keys.key("status", uid)
-        base = {
-            "v": WIRE_VERSION,
-            "mission": form.scenario.name,
-            "sender": uid,
-            "kind": "status",
-            "round": 0,
-            "seq": time.time_ns() // 1000,
-            "body": {"phase": "planning"},
-        }
-        shots += [
-            ("garbage", status, b"\xff\xfe not json at all"),
-            ("garbage", state, b'{"v": 1, "hello": 2}'),
-            ("wrong_version", status, canonical({**base, "v": WIRE_VERSION + 1})),
-            ("wrong_mission", status, canonical({**base, "mission": "another-mission"})),
-            (
-                "bad_value",
-                status,
-                canonical({**base, "body": {"phase": 0.5}}).replace(b"0.5", b"NaN"),
-            ),
-            ("forged", status, canonical(base) + b""),  # no tag while a key is set
-            ("forged", status, json.dumps({**base, "tag": "ab" * 32}).encode()),
-        ]
-    for uid, raw in captured.items():  # a real, signed message heard earlier, sent again
-        shots.append(("replayed", keys.key("status", uid), raw))
-    return shots
+def test_a_killed_node_is_replanned_around_and_the_survivors_plan_is_the_simulations(
+    tmp_path,
+):
+    scenario = load_scenario(SCENARIOS / "paper-exp2.toml")
+    victim, flags = 4, {"objective": "crlb", "link_loss": 0.2}
+    survivors = sorted(i for i in scenario.uav_ids if i != victim)
+
+    async def kill_mid_run(f: Formation) -> None:
+        await f.until(lambda f: f.status(victim).round >= 3)
+        assert not f.status(victim).committed
+        f.kill(victim)
+
+    form = Formation(
+        scenario, tmp_path, peer_timeout_s=1.5, round_timeout_s=2.0, round_period_s=0.05, **flags
+    )
+    form.run(until=lambda f: f.all_phase("committed", ids=survivors), script=kill_mid_run)
+    expected = _epoch_plan(scenario, survivors, 1, **flags)
+    for uid in survivors:
+        plan = form.plan(uid)
+        assert _x(plan) == expected, uid
+        assert plan["members"] == survivors and plan["epoch"] == 1
+        assert [u["id"] for u in plan["uavs"]] == survivors
+    pos = np.array([u["enu_m"] for u in form.plan(survivors[0])["uavs"]])
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=2) + np.eye(len(pos)) * 1e9
+    assert d.min() >= scenario.min_separation_m
+    # some neighbour of the victim waited for it (a round timed out) and called it lost;
+    # the others followed that neighbour's smaller epoch
+    near = build_schedule(scenario).neighbours(victim)
+    assert any(form.status(j).timeouts >= 1 for j in near)
+    assert form.exit_codes[victim] is None
+    assert all(form.exit_codes[i] == EXIT_OK for i in survivors)
 
 
-def test_garbage_forged_and_replayed_messages_are_counted_and_the_plan_is_right(tmp_path):
-    path = SCENARIOS / "paper-exp1.toml"
-    key_hex = secrets.token_hex(32)
-    with NodeFormation(path, tmp_path, key_hex=key_hex, extra=["--seed", "3"]) as form:
-        # capture one genuine status message per node (raw bytes) to replay later
-        captured: dict[int, bytes] = {}
-        raw_sub = form.bus._session.declare_subscriber(  # a tap beside the observer
-            form.bus.keys.prefix + "/status/*",
-            lambda s: captured.setdefault(
-                int(str(s.key_expr).rsplit("/", 1)[1]), s.payload.to_bytes()
-            ),
+# -- hostile traffic ---------------------------------------------------------------------
+
+ENVELOPE_REASONS = (
+    "garbage",
+    "wrong_version",
+    "wrong_mission",
+    "non_member",
+    "bad_value",
+    "forged",
+)
+
+
+def _bad_envelopes(scenario: Scenario, uid: int) -> list[tuple[str, str, bytes]]:
+    """Messages on ``uid``'s keys that the mesh must refuse, with the reason expected."""
+    keys = MissionKeys(scenario.name)
+    state, status = keys.key("state", uid), keys.key("status", uid)
+    base = {
+        "v": WIRE_VERSION,
+        "mission": scenario.name,
+        "sender": uid,
+        "kind": "status",
+        "round": 0,
+        "seq": 1,
+        "body": {"phase": "planning"},
+    }
+    return [
+        ("garbage", status, b"\xff\xfe not json at all"),
+        ("garbage", state, b'{"v": 1, "hello": 2}'),
+        ("wrong_version", status, canonical({**base, "v": WIRE_VERSION + 1})),
+        ("wrong_mission", status, canonical({**base, "mission": "another-mission"})),
+        ("non_member", status, canonical({**base, "sender": 999})),
+        ("bad_value", status, canonical({**base, "body": {"p": 0.5}}).replace(b"0.5", b"NaN")),
+        ("forged", status, canonical(base)),  # no tag while a key is set
+        ("forged", status, json.dumps({**base, "tag": "ab" * 32}).encode()),
+    ]
+
+
+def _raw(env: Envelope) -> bytes:
+    """The bytes a sender put on the wire for ``env`` (canonical fields and its tag)."""
+    return canonical({**env.fields(), "tag": env.tag})
+
+
+def _member_bodies(scenario: Scenario, uid: int) -> tuple[dict, dict]:
+    """A malformed state body and a well-formed one of a foreign epoch, from ``uid``."""
+    epoch = build_epoch(scenario)
+    _, msg = dsspa.step(
+        dsspa.init_state(epoch.problem, uid), [], 0, problem=epoch.problem, config=epoch.config
+    )
+    good = StateMessage(msg, epoch.members).to_body()
+    malformed = {**good, "shares": "not an object"}
+    stale = StateMessage(msg, (*epoch.members, max(epoch.members) + 1)).to_body()
+    return malformed, stale
+
+
+def test_garbage_forged_replayed_and_foreign_messages_are_counted_and_ignored(tmp_path):
+    """Six nodes with a mission key; three volleys of bad traffic on every member's keys:
+    each node counts exactly what reached it from its neighbours' keys, keeps planning
+    and commits the simulation's plan."""
+    scenario = load_scenario(SCENARIOS / "paper-exp1.toml")
+    volleys, captured = 3, {}
+
+    async def attack(f: Formation) -> None:
+        assert f.network is not None
+        tap = f.network.attach(
+            MeshConfig(scenario.name, 4242, frozenset(scenario.uav_ids), key=KEY, observer=True)
         )
         try:
-            assert wait_for(lambda: len(captured) == 6, 120.0), form.logs()
+            await f.until(lambda f: all(f.status(i).round >= 2 for i in f.ids))
+            while len({(e.sender, e.kind) for e in captured.values()}) < 2 * len(f.ids):
+                for env in tap.receive(0):
+                    captured.setdefault((env.sender, env.kind), env)
+                await asyncio.sleep(0.01)
+            for _ in range(volleys):
+                for uid in f.ids:
+                    for _reason, key, payload in _bad_envelopes(scenario, uid):
+                        f.network.inject(key, payload)
+                    malformed, stale = _member_bodies(scenario, uid)
+                    bus = f.nodes[uid].bus
+                    assert bus is not None
+                    bus.publish("state", f.status(uid).round, malformed)
+                    bus.publish("state", f.status(uid).round, stale)
+                for (uid, kind), env in captured.items():  # genuine and signed, sent again
+                    f.network.inject(MissionKeys(scenario.name).key(kind, uid), _raw(env))
+                await asyncio.sleep(0.05)
+            assert not any(f.status(i).committed for i in f.ids)  # all of it mid-run
         finally:
-            raw_sub.undeclare()
-        time.sleep(0.5)  # the originals have been accepted: the copies are replays
-        shots = _adversary_shots(form, captured)
-        for _ in range(3):
-            for _reason, key, payload in shots:
-                form.bus.put_raw(key, payload)
-            time.sleep(0.05)
-        ok = form.wait(lambda o: form.all_phase(DONE), 120.0)
-        assert ok, form.logs()
-        time.sleep(1.0)  # statuses after the last shots
-        form.observer.poll(0.5)
-        st = form.observer.statuses
-        for uid, s in st.items():
-            rej = s["rejected"]
-            for reason in (
-                "garbage",
-                "wrong_version",
-                "wrong_mission",
-                "bad_value",
-                "forged",
-                "replayed",
-            ):
-                assert rej[reason] > 0, (uid, reason, rej)
-        # every node kept running and reports status; the plan is the in-process one
-        assert all(p.popen.poll() is None for p in form.procs.values())
-        expected = run_scenario(form.scenario, seed=3, record=False).result.x
-        _assert_same_plan(form, form.scenario.uav_ids, expected)
-    assert all(code == 0 for code in form.exit_codes.values()), form.exit_codes
+            tap.close()
+
+    form = Formation(scenario, tmp_path, key=KEY, seed=3, round_period_s=0.1)
+    form.run(until=lambda f: f.all_phase("committed"), script=attack)
+    neighbours = build_schedule(scenario).neighbours
+    for uid in form.ids:
+        rej, heard = form.status(uid).rejected, len(neighbours(uid))
+        per_key = {r: sum(s[0] == r for s in _bad_envelopes(scenario, 1)) for r in ENVELOPE_REASONS}
+        for reason in ENVELOPE_REASONS:  # only the neighbours' keys are listened to
+            assert rej[reason] == volleys * heard * per_key[reason], (uid, reason, rej)
+        assert rej["replayed"] == volleys * heard * 2, (uid, rej)  # a state and a status
+        assert rej["malformed_body"] == volleys * heard, (uid, rej)
+        assert rej["stale_epoch"] == volleys * heard, (uid, rej)
+    expected = run_scenario(scenario, seed=3, record=False).result.x
+    assert all(_x(form.plan(i)) == _as_floats(expected) for i in form.ids)
+    assert form.exit_codes == dict.fromkeys(form.ids, EXIT_OK)
 
 
-def test_a_killed_node_is_replanned_around(tmp_path):
-    path = SCENARIOS / "paper-exp2.toml"
-    victim = 4
-    # rounds paced at 50 ms (pacing never changes the plan): the run lasts seconds, so the
-    # kill lands mid-run however fast the machine is
-    extra = [
-        "--objective",
-        "crlb",
-        "--link-loss",
-        "0.2",
-        "--peer-timeout",
-        "1.5",
-        "--round-period",
-        "0.05",
-    ]
-    with NodeFormation(path, tmp_path, extra=extra) as form:
-        started = form.wait(
-            lambda o: all(
-                o.statuses.get(i, {}).get("round", -1) >= 3 and not o.statuses[i].get("committed")
-                for i in form.scenario.uav_ids
-            ),
-            120.0,
-        )
-        assert started, form.logs()
-        os.kill(form.procs[victim].pid, signal.SIGKILL)
-        form.exit_codes[victim] = form.procs[victim].stop(5.0)
-        survivors = [i for i in form.scenario.uav_ids if i != victim]
-        ok = form.wait(lambda o: form.all_phase(DONE, survivors), 180.0)
-        assert ok, form.logs()
-        plans = {uid: form.plan(uid) for uid in survivors}
-        assert len({json.dumps(p["x"]) for p in plans.values()}) == 1
-        plan = plans[survivors[0]]
-        assert [u["id"] for u in plan["uavs"]] == sorted(survivors)
-        assert plan["members"] == sorted(survivors) and plan["epoch"] == 1
-        pos = np.array([u["enu_m"] for u in plan["uavs"]])
-        d = np.linalg.norm(pos[:, None] - pos[None], axis=2) + np.eye(len(pos)) * 1e9
-        assert d.min() >= form.scenario.min_separation_m
-    assert form.exit_codes[victim] == -signal.SIGKILL
-    assert all(form.exit_codes[i] == 0 for i in survivors), form.exit_codes
+# -- membership ----------------------------------------------------------------------------
 
 
-def test_nodes_open_only_loopback_tcp_and_no_multicast(tmp_path):
-    before = multicast_groups()
-    with NodeFormation(SCENARIOS / "paper-exp1.toml", tmp_path) as form:
-        assert form.wait(lambda o: form.all_phase(DONE), 120.0), form.logs()
-        for p in form.procs.values():
-            assert violations(p.pid) == [], p.name
-        assert violations(os.getpid()) == []  # the ground station too
-        assert multicast_groups() == before
+def test_a_smaller_member_list_is_followed_and_the_node_left_out_fails_clearly(tmp_path):
+    """A member announces an epoch without UAV 6 (as if it had lost it): everyone else
+    follows and commits the simulation's plan of that epoch; UAV 6 stops with an error."""
+    scenario = load_scenario(SCENARIOS / "paper-exp1.toml")
+    left_out = 6
+    members = sorted(i for i in scenario.uav_ids if i != left_out)
+    epoch = build_epoch(scenario, members, 1)
+
+    async def announce(f: Formation) -> None:
+        await f.until(lambda f: all(f.status(i).round >= 3 for i in f.ids))
+        for uid in members:  # each one's true first message of the smaller epoch
+            state = dsspa.init_state(epoch.problem, uid)
+            _, msg = dsspa.step(state, [], 0, problem=epoch.problem, config=epoch.config)
+            bus = f.nodes[uid].bus
+            assert bus is not None
+            bus.publish("state", 0, StateMessage(msg, epoch.members).to_body())
+
+    form = Formation(scenario, tmp_path, key=KEY, round_period_s=0.02)
+    form.run(
+        until=lambda f: f.all_phase("committed", ids=members) and f.all_phase("failed", ids=[6]),
+        script=announce,
+    )
+    expected = _epoch_plan(scenario, members, 1)
+    for uid in members:
+        plan = form.plan(uid)
+        assert _x(plan) == expected and plan["members"] == members and plan["epoch"] == 1
+    st = form.status(left_out)
+    assert st.error == f"UAV {left_out} was left out of the formation by its peers"
+    assert not (form.state_dir / f"{scenario.name}-uav{left_out}-plan.json").exists()
+    assert form.exit_codes[left_out] == EXIT_FAILED
+    assert all(form.exit_codes[i] == EXIT_OK for i in members)
+
+
+def test_a_node_runs_the_member_list_it_is_given_and_fails_if_a_member_never_joins(tmp_path):
+    scenario = load_scenario(SCENARIOS / "paper-exp1.toml")
+    form = Formation(scenario, tmp_path, ids=[1, 2, 3, 4, 5], join_timeout_s=2.0)
+    form.run(until=lambda f: len(f.exit_codes) == 5)
+    for uid in form.ids:
+        st = form.status(uid)
+        assert st.phase == "failed" and st.error == "members [6] did not join within 2.0 s"
+        assert form.exit_codes[uid] == EXIT_FAILED
+    assert 2.0 <= form.now < 3.0  # virtual seconds: the join timeout, not more
+
+
+# -- stopping and pacing --------------------------------------------------------------------
+
+
+def test_a_stop_while_planning_ends_every_node_without_a_plan(tmp_path):
+    scenario = load_scenario(SCENARIOS / "altitude-exp1.toml")
+
+    async def stop_mid_run(f: Formation) -> None:
+        await f.until(lambda f: all(f.status(i).round >= 5 for i in f.ids))
+        for node in f.nodes.values():
+            node.request_stop()  # what the SIGINT/SIGTERM handler does
+
+    form = Formation(scenario, tmp_path, round_period_s=0.05)
+    form.run(until=lambda f: len(f.exit_codes) == len(f.ids), script=stop_mid_run)
+    for uid in form.ids:
+        st = form.status(uid)
+        assert st.phase == "stopped" and st.error is None and not st.committed
+        assert form.exit_codes[uid] == EXIT_FAILED  # stopped before it had a plan
+    assert not form.state_dir.exists() or not any(form.state_dir.iterdir())
+
+
+def test_round_pacing_sets_the_round_rate_and_never_changes_the_plan(tmp_path):
+    scenario = load_scenario(SCENARIOS / "altitude-exp1.toml")
+    period = 0.1
+    runs = {}
+    for paced in (0.0, period):
+        form = Formation(scenario, tmp_path / str(paced), round_period_s=paced, link_loss=0.1)
+        form.run(until=lambda f: f.all_phase("committed"))
+        runs[paced] = form
+    expected = run_scenario(scenario, link_loss=0.1, record=False).result.x
+    for uid in scenario.uav_ids:
+        fast, slow = runs[0.0].status(uid), runs[period].status(uid)
+        assert _x(runs[0.0].plan(uid)) == _x(runs[period].plan(uid)) == _as_floats(expected)
+        assert fast.committed_s == fast.joined_s  # unpaced: no (virtual) time passes
+        rounds = slow.round  # rounds this node stepped, each at least one period long
+        elapsed = slow.committed_s - slow.joined_s
+        assert (slow.commit_round - 1) * period <= elapsed <= rounds * period + 1e-9, uid

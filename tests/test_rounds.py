@@ -1,0 +1,144 @@
+"""The round rules shared by the simulation and the node, the state message's schema, and
+the node's membership verdicts: pure pieces, tested without any transport."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner import assemble
+from planner.core import agreement as ag
+from planner.core import dsspa
+from planner.core.message import STATE_KEYS, Message, Share, StateMessage
+from planner.runtime.node.membership import Membership, Verdict
+from planner.runtime.rounds import RoundBook, body_size
+from planner.scenario import load_scenario
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"
+
+
+def _msg(sender: int, round_: int, *, committed: bool = False) -> Message:
+    return Message(sender, round_, np.array([1.0, 0.0]), {}, (), False, None, committed)
+
+
+@pytest.fixture(scope="module")
+def schedule():
+    scenario = load_scenario(SCENARIOS / "paper-exp2.toml")
+    return assemble.build_schedule(scenario, drop_probability=0.4, seed=3)
+
+
+def test_expected_senders_are_the_neighbours_the_schedule_delivers(schedule):
+    me = 4
+    book = RoundBook(me, schedule.neighbours(me), schedule)
+    assert book.expected(0) == set()  # round 0 absorbs nothing
+    seen_drop = False
+    for t in range(1, 40):
+        want = {j for j in schedule.neighbours(me) if (j, me) in schedule.round_graph(t - 1)}
+        assert book.expected(t) == want
+        seen_drop |= want != set(schedule.neighbours(me))
+    assert seen_drop  # the link model did drop some
+    j = schedule.neighbours(me)[0]
+    book.finished.add(j)
+    assert all(j not in book.expected(t) for t in range(1, 40))
+
+
+def test_a_round_is_complete_once_every_expected_message_is_in(schedule):
+    me = 4
+    book = RoundBook(me, schedule.neighbours(me), schedule)
+    t = next(t for t in range(1, 50) if len(book.expected(t)) >= 2)
+    want = sorted(book.begin(t))
+    assert not book.complete(t)
+    book.file(_msg(want[0], t - 1))
+    book.file(_msg(want[1], t))  # a message of the next round does not count
+    assert not book.complete(t)
+    for j in want[1:]:
+        book.file(_msg(j, t - 1))
+    assert book.complete(t)
+
+
+def test_the_inbox_is_the_newest_message_of_each_sender_before_the_round(schedule):
+    book = RoundBook(4, schedule.neighbours(4), schedule)
+    a, b, c = schedule.neighbours(4)[:3]
+    late = _msg(a, 2)
+    book.file(_msg(a, 1))
+    book.file(late)
+    book.file(_msg(b, 1))
+    ahead = _msg(c, 3)
+    book.file(ahead)
+    inbox = book.inbox(3)
+    assert [(m.sender, m.round) for m in inbox] == sorted([(a, 2), (b, 1)])
+    assert inbox[[m.sender for m in inbox].index(a)] is late
+    assert book.inbox(3) == []  # consumed
+    assert book.inbox(4) == [ahead]
+
+
+def test_done_once_every_neighbour_committed_or_finished(schedule):
+    book = RoundBook(4, schedule.neighbours(4), schedule)
+    first, *rest = book.neighbours
+    book.file(_msg(first, 5, committed=True), final=True)
+    assert first in book.committed and first in book.finished
+    book.file(_msg(rest[0], 5), final=True)  # final without a commit means nothing
+    assert rest[0] not in book.finished
+    assert not book.done()
+    for j in rest:
+        book.note_status(j, committed=True, finished=False)
+    assert book.done()
+
+
+def test_the_state_body_round_trips_and_is_validated():
+    share = Share(np.array([1.0, 2.0]), 0.5)
+    msg = Message(
+        3, 4, np.array([1000.0, 0.5]), {2: share}, (2, 4), True, ag.Proposal(1, (1, 2)), True
+    )
+    body = json.loads(json.dumps(StateMessage(msg, (1, 2, 3), final=True).to_body()))
+    assert set(body) == STATE_KEYS
+    back = StateMessage.from_body(3, 4, body)
+    assert back.epoch == (1, 2, 3) and back.final is True
+    assert back.message.best == msg.best and np.array_equal(back.message.x, msg.x)
+    assert body_size(body) == len(json.dumps(body, separators=(",", ":")))
+    for bad in (
+        {k: v for k, v in body.items() if k != "final"},
+        {**body, "final": 1},
+        {**body, "epoch": []},
+        {**body, "epoch": [1, True]},
+        {**body, "x": [1.0, 2.0, 3.0]},  # vectors of different lengths
+        {**body, "shares": {"2": {"z": [1.0], "y": 0.5}}},
+    ):
+        with pytest.raises(ValueError):
+            StateMessage.from_body(3, 4, bad)
+    with pytest.raises(ValueError):
+        StateMessage.from_body(3, 4, body, dim=4)  # another problem's dimension
+
+
+def test_the_simulation_counts_the_bytes_a_node_sends():
+    scenario = load_scenario(SCENARIOS / "paper-exp1.toml")
+    epoch = assemble.build_epoch(scenario)
+    state = dsspa.init_state(epoch.problem, 1)
+    _, msg = dsspa.step(state, [], 0, problem=epoch.problem, config=epoch.config)
+    body = StateMessage(msg, epoch.members).to_body()
+    assert body_size(body) > body_size(msg.to_body()) + len('"epoch":[1,2,3,4,5,6]')
+
+
+def test_membership_verdicts():
+    m = Membership(3, [1, 2, 3, 4, 5])
+    ours = m.members
+    assert m.judge(ours, ours) is Verdict.SAME
+    assert m.judge((1, 2, 3, 5), ours) is Verdict.FOLLOW
+    assert m.judge((1, 2, 4, 5), ours) is Verdict.EXCLUDED
+    assert m.judge((1, 2, 3, 4, 5, 6), ours) is Verdict.STALE  # an older, larger epoch
+    assert m.judge((5, 4, 3, 2, 1), ours) is Verdict.STALE  # not the sorted list
+    m.follow((1, 2, 3, 5), sender=1)
+    assert m.members == (1, 2, 3, 5) and m.lost == {4} and m.epoch_number == 1
+
+
+def test_a_member_is_lost_without_liveliness_after_its_timeout():
+    m = Membership(1, [1, 2, 3, 4])
+    heard = {2: 10.0, 3: 10.0, 4: 10.0}
+    kw = {"neighbours": [2], "peer_timeout_s": 3.0, "round_timeout_s": 1.0}
+    # 2 is a neighbour (the shorter timeout), 3 is not; 4 is still alive
+    assert m.silent(m.members, frozenset({4}), heard, 11.5, **kw) == {2}
+    assert m.silent(m.members, frozenset({4}), heard, 13.5, **kw) == {2, 3}
+    assert m.silent(m.members, frozenset({2, 3, 4}), heard, 99.0, **kw) == set()
