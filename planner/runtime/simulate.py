@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -147,35 +148,77 @@ def simulate(
     if batch is None:
         batch = len(schedule.nodes) >= 64
     ids = schedule.nodes
-    states = {
-        i: dsspa.init_state(problem, i, None if x0_by_id is None else x0_by_id[i]) for i in ids
-    }
-    books = {i: RoundBook(i, schedule.neighbours(i), schedule) for i in ids}
-    outbox: dict[int, dsspa.Message] = {}
-    rec_local, rec_gest, rec_gtrue, rec_dis, rec_conv, rec_comm = [], [], [], [], [], []
-    col = {i: k for k, i in enumerate(ids)}
+    net = _Network(problem, schedule, config, x0_by_id, count_bytes=count_bytes)
+    rec = _Recorder(problem, config, ids) if record else None
     first_conv = all_conv = -1
-    delivered = nbytes = 0
     rounds = 0
-    byte_cache: dict[tuple[int, int], int] = {}
     for t in range(max_rounds):
         rounds = t + 1
         alive = [i for i in ids if schedule.alive(i, t)]
+        loc = net.step(t, alive, batch=batch)
+        states = net.states
+        n_conv = sum(states[i].converged for i in alive)
+        n_comm = sum(states[i].agreement.committed is not None for i in alive)
+        dis = _spread([states[i].x for i in alive])
+        if n_conv and first_conv < 0:
+            first_conv = t
+        if alive and n_conv == len(alive) and all_conv < 0:
+            all_conv = t
+        if rec is not None:
+            rec.add(t, alive, states, loc, dis, n_conv, n_comm)
+        if progress is not None and (t % progress_every == 0):
+            progress(t, n_conv, n_comm, dis)
+        if alive and n_comm == len(alive):
+            break
+    return _result(net, rounds, first_conv, all_conv, rec, progress)
+
+
+class _Network:
+    """Every node's state and round book, the messages in flight, and the traffic."""
+
+    def __init__(
+        self,
+        problem: Problem,
+        schedule: graphs.Schedule,
+        config: dsspa.DsspaConfig,
+        x0_by_id: dict[int, np.ndarray] | None,
+        *,
+        count_bytes: bool,
+    ) -> None:
+        self.problem, self.schedule, self.config = problem, schedule, config
+        ids = self.ids = schedule.nodes
+        self.states = {
+            i: dsspa.init_state(problem, i, None if x0_by_id is None else x0_by_id[i]) for i in ids
+        }
+        self.books = {i: RoundBook(i, schedule.neighbours(i), schedule) for i in ids}
+        self.outbox: dict[int, dsspa.Message] = {}
+        self.col = {i: k for k, i in enumerate(ids)}
+        self.count_bytes = count_bytes
+        self.delivered = self.nbytes = 0
+        self._sizes: dict[tuple[int, int], int] = {}
+
+    def inbox(self, i: int, t: int) -> list[dsspa.Message]:
+        """Node i's round-t inbox: the messages its book expects (the schedule delivers)."""
+        book, outbox = self.books[i], self.outbox
+        for j in book.expected(t):
+            m = outbox[j]
+            book.file(m)
+            self.delivered += 1
+            if self.count_bytes:
+                key = (j, m.round)
+                if key not in self._sizes:
+                    self._sizes[key] = body_size(StateMessage(m, self.ids).to_body())
+                self.nbytes += self._sizes[key]
+        return book.inbox(t)
+
+    def step(self, t: int, alive: list[int], *, batch: bool) -> np.ndarray:
+        """Step every alive node through round t; return their local costs by column."""
+        problem, config, states, col = self.problem, self.config, self.states, self.col
         new_out: dict[int, dsspa.Message] = {}
-        loc = np.full(len(ids), math.nan)
+        loc = np.full(len(self.ids), math.nan)
         fused: dict[int, dsspa.Fused] = {}
         for i in alive:
-            book = books[i]
-            for j in book.expected(t):  # what the schedule delivers (the node waits for it)
-                m = outbox[j]
-                book.file(m)
-                delivered += 1
-                if count_bytes:
-                    key = (j, m.round)
-                    if key not in byte_cache:
-                        byte_cache[key] = body_size(StateMessage(m, ids).to_body())
-                    nbytes += byte_cache[key]
-            inbox = book.inbox(t)
+            inbox = self.inbox(i, t)
             if not batch:
                 states[i], new_out[i] = dsspa.step(
                     states[i], inbox, t, problem=problem, config=config
@@ -192,32 +235,61 @@ def simulate(
                     fused[i], grads[k], float(costs[k]), t, problem=problem, config=config
                 )
                 loc[col[i]] = states[i].local_cost
-        outbox = new_out
-        n_conv = sum(states[i].converged for i in alive)
-        n_comm = sum(states[i].agreement.committed is not None for i in alive)
-        dis = _spread([states[i].x for i in alive])
-        if n_conv and first_conv < 0:
-            first_conv = t
-        if alive and n_conv == len(alive) and all_conv < 0:
-            all_conv = t
-        if record:
-            gest = np.full(len(ids), math.nan)
-            gtrue = np.full(len(ids), math.nan)
-            for i in alive:
-                target = dsspa.target_estimate(problem, config, i, t)
-                gest[col[i]] = problem.global_cost(states[i].x, target)
-                gtrue[col[i]] = problem.global_cost(states[i].x)
-            rec_local.append(loc)
-            rec_gest.append(gest)
-            rec_gtrue.append(gtrue)
-            rec_dis.append(dis)
-            rec_conv.append(n_conv)
-            rec_comm.append(n_comm)
-        if progress is not None and (t % progress_every == 0):
-            progress(t, n_conv, n_comm, dis)
-        if alive and n_comm == len(alive):
-            break
-    alive_end = tuple(i for i in ids if schedule.alive(i, rounds - 1))
+        self.outbox = new_out
+        return loc
+
+
+class _Recorder:
+    """The per-round records of :class:`Traces`."""
+
+    def __init__(self, problem: Problem, config: dsspa.DsspaConfig, ids: tuple[int, ...]):
+        self.problem, self.config, self.ids = problem, config, ids
+        self.col = {i: k for k, i in enumerate(ids)}
+        self.rows: tuple[list[Any], ...] = ([], [], [], [], [], [])
+
+    def add(
+        self,
+        t: int,
+        alive: list[int],
+        states: dict[int, dsspa.NodeState],
+        loc: np.ndarray,
+        dis: float,
+        n_conv: int,
+        n_comm: int,
+    ) -> None:
+        gest = np.full(len(self.ids), math.nan)
+        gtrue = np.full(len(self.ids), math.nan)
+        for i in alive:
+            target = dsspa.target_estimate(self.problem, self.config, i, t)
+            gest[self.col[i]] = self.problem.global_cost(states[i].x, target)
+            gtrue[self.col[i]] = self.problem.global_cost(states[i].x)
+        for row, value in zip(self.rows, (loc, gest, gtrue, dis, n_conv, n_comm), strict=True):
+            row.append(value)
+
+    def traces(self) -> Traces:
+        n = len(self.ids)
+        local, gest, gtrue, dis, conv, comm = self.rows
+        return Traces(
+            ids=self.ids,
+            local_cost=np.array(local).reshape(-1, n),
+            global_estimate=np.array(gest).reshape(-1, n),
+            global_cost=np.array(gtrue).reshape(-1, n),
+            disagreement=np.array(dis),
+            converged=np.array(conv, dtype=int),
+            committed=np.array(comm, dtype=int),
+        )
+
+
+def _result(
+    net: _Network,
+    rounds: int,
+    first_conv: int,
+    all_conv: int,
+    rec: _Recorder | None,
+    progress: Progress | None,
+) -> SimulationResult:
+    states = net.states
+    alive_end = tuple(i for i in net.ids if net.schedule.alive(i, rounds - 1))
     commits = {i: states[i].agreement.committed for i in alive_end}
     plans = {c for c in commits.values() if c is not None}
     conflict = any(states[i].agreement.conflict for i in alive_end) or len(plans) > 1
@@ -238,17 +310,6 @@ def simulate(
     )
     if progress is not None:
         progress(rounds - 1, sum(states[i].converged for i in alive_end), len(plans), disagreement)
-    traces = None
-    if record:
-        traces = Traces(
-            ids=ids,
-            local_cost=np.array(rec_local).reshape(-1, len(ids)),
-            global_estimate=np.array(rec_gest).reshape(-1, len(ids)),
-            global_cost=np.array(rec_gtrue).reshape(-1, len(ids)),
-            disagreement=np.array(rec_dis),
-            converged=np.array(rec_conv, dtype=int),
-            committed=np.array(rec_comm, dtype=int),
-        )
     return SimulationResult(
         status=status,
         message=_MESSAGES[status],
@@ -261,9 +322,9 @@ def simulate(
         alive=alive_end,
         states=states,
         disagreement=disagreement,
-        messages=delivered,
-        message_bytes=nbytes,
-        traces=traces,
+        messages=net.delivered,
+        message_bytes=net.nbytes,
+        traces=None if rec is None else rec.traces(),
     )
 
 
