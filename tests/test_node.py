@@ -24,8 +24,8 @@ from planner.assemble import Overrides, build_epoch, build_schedule
 from planner.core import dsspa
 from planner.core.message import StateMessage
 from planner.runtime.node import EXIT_FAILED, EXIT_OK
-from planner.runtime.simulate import run_scenario, simulate
-from planner.scenario import Scenario, load_scenario
+from planner.runtime.simulate import SimulationResult, run_scenario, simulate
+from planner.scenario import Scenario, load_scenario, parse_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"
 KEY = bytes.fromhex("5a" * 32)
@@ -39,14 +39,21 @@ def _as_floats(x: np.ndarray) -> list[float]:
     return [float(v) for v in x]
 
 
-def _epoch_plan(scenario: Scenario, members, number: int, **overrides) -> list[float]:
-    """What the in-process simulation commits for the epoch of ``members``."""
+def _epoch_run(scenario: Scenario, members, number: int, **overrides) -> SimulationResult:
+    """What the in-process simulation does in the epoch of ``members``."""
     epoch = build_epoch(scenario, members, number, Overrides(**overrides))
     result = simulate(
         epoch.problem, epoch.schedule, epoch.config, max_rounds=epoch.max_rounds, record=False
     )
     assert result.x is not None
-    return _as_floats(result.x)
+    return result
+
+
+def _epoch_plan(scenario: Scenario, members, number: int, **overrides) -> list[float]:
+    """What the in-process simulation commits for the epoch of ``members``."""
+    x = _epoch_run(scenario, members, number, **overrides).x
+    assert x is not None
+    return _as_floats(x)
 
 
 @pytest.mark.parametrize(
@@ -65,6 +72,8 @@ def test_under_link_loss_every_node_commits_the_simulations_plan_bit_for_bit(tmp
     for uid in form.ids:
         plan, st = form.plan(uid), form.status(uid)
         assert _x(plan) == _as_floats(expected.x), uid
+        # the same messages in every round: each node commits in the simulation's round
+        assert st.commit_round == expected.states[uid].agreement.commit_round, uid
         assert plan["members"] == list(form.ids) and plan["epoch"] == 0
         # the link model really dropped messages, and no round timed out before the
         # commit (else the round graphs would not be the simulation's)
@@ -91,10 +100,11 @@ def test_a_killed_node_is_replanned_around_and_the_survivors_plan_is_the_simulat
         scenario, tmp_path, peer_timeout_s=1.5, round_timeout_s=2.0, round_period_s=0.05, **flags
     )
     form.run(until=lambda f: f.all_phase("committed", ids=survivors), script=kill_mid_run)
-    expected = _epoch_plan(scenario, survivors, 1, **flags)
+    expected = _epoch_run(scenario, survivors, 1, **flags)
     for uid in survivors:
         plan = form.plan(uid)
-        assert _x(plan) == expected, uid
+        assert expected.x is not None and _x(plan) == _as_floats(expected.x), uid
+        assert form.status(uid).commit_round == expected.states[uid].agreement.commit_round
         assert plan["members"] == survivors and plan["epoch"] == 1
         assert [u["id"] for u in plan["uavs"]] == survivors
     pos = np.array([u["enu_m"] for u in form.plan(survivors[0])["uavs"]])
@@ -106,6 +116,28 @@ def test_a_killed_node_is_replanned_around_and_the_survivors_plan_is_the_simulat
     assert any(form.status(j).timeouts >= 1 for j in near)
     assert form.exit_codes[victim] is None
     assert all(form.exit_codes[i] == EXIT_OK for i in survivors)
+
+
+def test_a_lost_cut_vertex_is_replanned_around_over_the_repaired_graph(tmp_path):
+    """UAV 2 is UAV 3's only link: without it the survivors' graph gains the link 1-3,
+    and the link model of the new epoch must let it through."""
+    text = (SCENARIOS / "paper-exp1.toml").read_text(encoding="utf-8")
+    old = "edges = [[1, 2], [1, 4], [1, 6], [2, 3], [3, 4], [4, 5], [5, 6]]"
+    assert old in text
+    chain = "edges = [[1, 2], [1, 4], [1, 6], [2, 3], [4, 5], [5, 6]]"
+    scenario = parse_scenario(text.replace(old, chain), name="cut-vertex")
+    victim, survivors = 2, [1, 3, 4, 5, 6]
+    assert (1, 3) in build_epoch(scenario, survivors, 1).schedule.edges  # the repair
+
+    async def kill_mid_run(f: Formation) -> None:
+        await f.until(lambda f: f.status(victim).round >= 3)
+        f.kill(victim)
+
+    form = Formation(scenario, tmp_path, peer_timeout_s=1.5, round_period_s=0.05)
+    form.run(until=lambda f: f.all_phase("committed", ids=survivors), script=kill_mid_run)
+    expected = _epoch_plan(scenario, survivors, 1)
+    for uid in survivors:
+        assert _x(form.plan(uid)) == expected, uid
 
 
 # -- hostile traffic ---------------------------------------------------------------------
@@ -207,8 +239,11 @@ def test_garbage_forged_replayed_and_foreign_messages_are_counted_and_ignored(tm
         assert rej["replayed"] == volleys * heard * 2, (uid, rej)  # a state and a status
         assert rej["malformed_body"] == volleys * heard, (uid, rej)
         assert rej["stale_epoch"] == volleys * heard, (uid, rej)
-    expected = run_scenario(scenario, seed=3, record=False).result.x
-    assert all(_x(form.plan(i)) == _as_floats(expected) for i in form.ids)
+    expected = run_scenario(scenario, seed=3, record=False).result
+    assert expected.x is not None
+    for uid in form.ids:  # the same messages were absorbed as in the simulation
+        assert _x(form.plan(uid)) == _as_floats(expected.x), uid
+        assert form.status(uid).commit_round == expected.states[uid].agreement.commit_round
     assert form.exit_codes == dict.fromkeys(form.ids, EXIT_OK)
 
 
@@ -237,10 +272,13 @@ def test_a_smaller_member_list_is_followed_and_the_node_left_out_fails_clearly(t
         until=lambda f: f.all_phase("committed", ids=members) and f.all_phase("failed", ids=[6]),
         script=announce,
     )
-    expected = _epoch_plan(scenario, members, 1)
+    expected = _epoch_run(scenario, members, 1)
+    assert expected.x is not None
     for uid in members:
         plan = form.plan(uid)
-        assert _x(plan) == expected and plan["members"] == members and plan["epoch"] == 1
+        assert _x(plan) == _as_floats(expected.x), uid
+        assert plan["members"] == members and plan["epoch"] == 1
+        assert form.status(uid).commit_round == expected.states[uid].agreement.commit_round
     st = form.status(left_out)
     assert st.error == f"UAV {left_out} was left out of the formation by its peers"
     assert not (form.state_dir / f"{scenario.name}-uav{left_out}-plan.json").exists()
