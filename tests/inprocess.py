@@ -25,6 +25,9 @@ from typing import Any
 
 from vtime import VirtualTimeLoop
 
+from links.mavlink.mock.autopilot import MockAutopilot
+from links.mavlink.mock.config import MockConfig
+from links.mavlink.mock.memory import ManualClock, MemoryVehicle
 from links.mesh.memory import MemoryNetwork
 from planner.runtime.node import Node, NodeOptions
 from planner.runtime.node.status import NodeStatus
@@ -44,6 +47,9 @@ class Formation:
         workdir: the state directory is ``workdir / "state"``.
         ids: the UAVs that run a node (default: every UAV of the scenario).
         per_node: ``{uid: {option: value}}`` overrides for single nodes.
+        vehicles: ``{uid: MockConfig}``: those nodes fly an in-memory mock vehicle
+            (:class:`~links.mavlink.mock.memory.MemoryVehicle`, real MAVLink frames,
+            virtual time of its own), reachable afterwards as ``self.vehicles[uid]``.
         **options: :class:`NodeOptions` fields for every node.
     """
 
@@ -54,12 +60,15 @@ class Formation:
         *,
         ids: Iterable[int] | None = None,
         per_node: dict[int, dict[str, Any]] | None = None,
+        vehicles: dict[int, MockConfig] | None = None,
         **options: Any,
     ) -> None:
         self.scenario = scenario
         self.state_dir = workdir / "state"
         self.ids = tuple(sorted(scenario.uav_ids if ids is None else ids))
         self.per_node = per_node or {}
+        self.mocks = {uid: MockAutopilot(cfg) for uid, cfg in (vehicles or {}).items()}
+        self.vehicles: dict[int, MemoryVehicle] = {}
         self.options = {"round_timeout_s": 5.0, "join_timeout_s": 30.0, **options}
         self.network: MemoryNetwork | None = None
         self.loop: VirtualTimeLoop | None = None
@@ -99,6 +108,7 @@ class Formation:
                 self.scenario,
                 options,
                 bus_factory=self.network.attach,
+                vehicle_factory=self._vehicle_factory(uid),
                 clock=self.loop.time,
                 signals=False,
             )
@@ -112,6 +122,16 @@ class Formation:
             finally:
                 for node in self.nodes.values():
                     node.request_stop()
+
+    def _vehicle_factory(self, uid: int) -> Callable[[], MemoryVehicle] | None:
+        if uid not in self.mocks:
+            return None
+
+        def connect() -> MemoryVehicle:
+            self.vehicles[uid] = MemoryVehicle(self.mocks[uid], clock=ManualClock())
+            return self.vehicles[uid]
+
+        return connect
 
     async def _life(self, uid: int, node: Node) -> None:
         self.exit_codes[uid] = await node.run()

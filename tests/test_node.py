@@ -16,17 +16,22 @@ from pathlib import Path
 import numpy as np
 import pytest
 from inprocess import Formation
+from pymavlink import mavutil
 
+from links.mavlink.items import deg_to_e7
+from links.mavlink.mock.config import Faults, MockConfig, Persona
 from links.mesh.bus import MeshConfig
 from links.mesh.keys import MissionKeys
 from links.mesh.wire import WIRE_VERSION, Envelope, canonical
 from planner.assemble import Overrides, build_epoch, build_schedule
 from planner.core import dsspa
+from planner.core.frames import enu_to_geodetic
 from planner.core.message import StateMessage
 from planner.runtime.node import EXIT_FAILED, EXIT_OK
 from planner.runtime.simulate import SimulationResult, run_scenario, simulate
 from planner.scenario import Scenario, load_scenario, parse_scenario
 
+MAV = mavutil.mavlink
 SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"
 KEY = bytes.fromhex("5a" * 32)
 
@@ -333,3 +338,64 @@ def test_round_pacing_sets_the_round_rate_and_never_changes_the_plan(tmp_path):
         rounds = slow.round  # rounds this node stepped, each at least one period long
         elapsed = slow.committed_s - slow.joined_s
         assert (slow.commit_round - 1) * period <= elapsed <= rounds * period + 1e-9, uid
+
+
+def _mock(uid: int, scenario: Scenario, **faults: object) -> MockConfig:
+    """A mock on the ground where the scenario starts the UAV (its home), at the origin's
+    altitude; odd ids fly the ArduPilot persona, even ids PX4."""
+    lat, lon, _ = enu_to_geodetic(scenario.uav(uid).initial_enu_m, scenario.origin)
+    persona = Persona.ardupilot() if uid % 2 else Persona.px4()
+    return MockConfig(
+        sysid=uid,
+        persona=persona,
+        home_lat_deg=float(lat),
+        home_lon_deg=float(lon),
+        home_alt_m=scenario.origin.alt_m,
+        faults=Faults(**faults),  # type: ignore[arg-type]
+    )
+
+
+def test_every_node_uploads_its_own_slot_to_its_vehicle_and_verifies_it(tmp_path):
+    """In process, with in-memory vehicles (real MAVLink frames): each mock ends up holding
+    the three-item mission of its own slot of the committed plan, in the relative frame;
+    one vehicle that loses 30 % of its requests is retried until it verifies too."""
+    scenario = load_scenario(SCENARIOS / "altitude-exp1.toml")
+    vehicles = {uid: _mock(uid, scenario) for uid in scenario.uav_ids}
+    lossy = scenario.uav_ids[2]
+    vehicles[lossy] = _mock(lossy, scenario, lose_requests=0.3, seed=4)
+    form = Formation(scenario, tmp_path, vehicles=vehicles)
+    form.run(until=lambda f: f.all_phase("verified", "failed"))
+    assert all(form.status(i).verified for i in form.ids), {
+        i: form.status(i).error for i in form.ids
+    }
+    for uid in form.ids:
+        slot = next(u for u in form.plan(uid)["uavs"] if u["id"] == uid)
+        items = form.vehicles[uid].autopilot.user_items
+        assert [i.command for i in items] == [
+            MAV.MAV_CMD_NAV_TAKEOFF,
+            MAV.MAV_CMD_NAV_WAYPOINT,
+            MAV.MAV_CMD_NAV_LOITER_UNLIM,
+        ], uid
+        hold = items[-1]
+        assert hold.x == deg_to_e7(slot["lat_deg"]) and hold.y == deg_to_e7(slot["lon_deg"])
+        # relative to home; ArduPilot keeps altitudes in centimetres
+        assert hold.z == pytest.approx(slot["alt_m"] - scenario.origin.alt_m, abs=0.01)
+        assert form.status(uid).verified is True
+    assert form.vehicles[lossy].autopilot.stats["requests_lost"] > 0
+    assert form.exit_codes == dict.fromkeys(form.ids, EXIT_OK)
+
+
+def test_a_vehicle_that_refuses_the_mission_fails_its_node_alone(tmp_path):
+    scenario = load_scenario(SCENARIOS / "altitude-exp1.toml")
+    bad = scenario.uav_ids[0]
+    vehicles = {uid: _mock(uid, scenario) for uid in scenario.uav_ids}
+    vehicles[bad] = _mock(bad, scenario, nack=MAV.MAV_MISSION_NO_SPACE)
+    form = Formation(scenario, tmp_path, vehicles=vehicles)
+    form.run(until=lambda f: f.all_phase("verified", "failed"))
+    st = form.status(bad)
+    assert st.phase == "failed" and st.verified is False
+    assert "mission upload failed" in (st.error or "") and "NO_SPACE" in (st.error or "")
+    assert form.exit_codes[bad] == EXIT_FAILED
+    assert all(form.status(i).verified for i in form.ids if i != bad)
+    assert all(form.exit_codes[i] == EXIT_OK for i in form.ids if i != bad)
+    assert form.vehicles[bad].autopilot.user_items == []

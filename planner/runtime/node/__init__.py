@@ -8,14 +8,12 @@
 - :mod:`.mesh` — the node's mesh configuration, link model and state messages;
 - :mod:`.vehicle` — the vehicle link: position, home, mission upload;
 - :mod:`.status` — :class:`NodeStatus` and its publisher;
-- :mod:`.store` — the committed plan's document, digest and atomic write;
 - :mod:`.timing` — the waits, on the event loop's clock.
 """
 
 from planner.runtime.node.options import NodeOptions
 from planner.runtime.node.service import EXIT_FAILED, EXIT_OK, Node
 from planner.runtime.node.status import NodeStatus
-from planner.runtime.node.store import plan_digest, plan_document, store_plan
 
 __all__ = [
     "EXIT_FAILED",
@@ -23,7 +21,4 @@ __all__ = [
     "Node",
     "NodeOptions",
     "NodeStatus",
-    "plan_digest",
-    "plan_document",
-    "store_plan",
 ]

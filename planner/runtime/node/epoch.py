@@ -26,11 +26,11 @@ from planner.assemble import Epoch
 from planner.core import dsspa
 from planner.core.message import StateMessage
 from planner.errors import PlannerError
+from planner.plan.document import plan_digest
 from planner.runtime.node.membership import Membership, Verdict
 from planner.runtime.node.mesh import LISTENED_KINDS, ScheduleLinks, publish_state
 from planner.runtime.node.options import NodeOptions
 from planner.runtime.node.status import FINISHED_PHASES, NodeStatus
-from planner.runtime.node.store import plan_digest
 from planner.runtime.node.timing import pause
 from planner.runtime.rounds import RoundBook
 

@@ -24,12 +24,12 @@ from links.mesh.bus import Bus, MeshConfig
 from links.mesh.errors import MeshError
 from planner.assemble import Epoch, build_epoch, build_schedule
 from planner.errors import PlannerError, ScenarioError
+from planner.plan.document import Commit, Plan, build_plan, plan_digest, store_plan
 from planner.runtime.node.epoch import EpochRunner, Outcome
 from planner.runtime.node.membership import Membership, join
 from planner.runtime.node.mesh import ScheduleLinks, mesh_config
 from planner.runtime.node.options import NodeOptions
 from planner.runtime.node.status import NodeStatus, StatusPublisher
-from planner.runtime.node.store import plan_digest, plan_document, store_plan
 from planner.runtime.node.vehicle import VehicleAdapter, start_positions
 from planner.scenario import Scenario
 
@@ -77,7 +77,7 @@ class Node:
         self.bus: Bus | None = None
         self.runner: EpochRunner | None = None
         self.plan_path: Path | None = None
-        self.plan_doc: dict[str, Any] | None = None
+        self.plan: Plan | None = None
         self._stop = asyncio.Event()
         self._publisher = StatusPublisher(self.status, options.status_period_s)
         self._start_enu: list[float] | None = None
@@ -210,17 +210,25 @@ class Node:
         assert self.runner is not None and self.runner.commit_state is not None
         committed = self.runner.commit_state.agreement.committed
         assert committed is not None
-        doc = plan_document(epoch, committed.x(), self.status.commit_round, self.me)
-        doc["plan_digest"] = plan_digest(committed.plan)
-        self.plan_doc = doc
-        self.plan_path = store_plan(self.options.state_dir, self.scenario.name, self.me, doc)
+        plan = build_plan(
+            epoch.problem,
+            committed.x(),
+            epoch.scenario.origin,
+            epoch.scenario.layer_axis,
+            converged=True,
+            rounds=self.status.commit_round + 1,
+            disagreement=0.0,
+            commit=Commit(epoch.members, epoch.number, self.me, plan_digest(committed.plan)),
+        )
+        self.plan = plan
+        self.plan_path = store_plan(self.options.state_dir, self.scenario.name, self.me, plan)
         log.info("UAV %d: plan stored in %s", self.me, self.plan_path)
         if self.vehicle is None:
             self.status.phase = "committed"
             return
         self.status.phase = "uploading"
         try:
-            items = await self.vehicle.upload(doc)
+            items = await self.vehicle.upload(plan)
         except PlannerError:
             self.status.verified = False
             raise
@@ -235,7 +243,7 @@ class Node:
         return {
             "vehicle_state": None if self.vehicle is None else self.vehicle.info,
             "start_enu_m": self._start_enu,
-            "plan": self.plan_doc,
+            "plan": None if self.plan is None else self.plan.to_json(),
             "node": self.me,
             "mission": self.scenario.name,
             "members": sorted(self.scenario.uav_ids),

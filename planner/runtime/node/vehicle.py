@@ -16,6 +16,7 @@ import numpy as np
 from links.mesh.bus import Bus
 from links.mesh.errors import MeshError
 from planner.errors import PlannerError
+from planner.plan.document import Plan
 from planner.runtime.node.options import NodeOptions
 from planner.runtime.node.timing import pause
 from planner.scenario import Scenario
@@ -75,7 +76,7 @@ class VehicleAdapter:
         }
         return np.asarray(enu, float)
 
-    async def upload(self, doc: dict[str, Any]) -> int:
+    async def upload(self, plan: Plan) -> int:
         """Build this UAV's mission from the plan, upload it, read it back; return the
         number of items verified.
 
@@ -83,10 +84,9 @@ class VehicleAdapter:
             PlannerError: the upload or its verification failed.
         """
         from links.mavlink.link import upload_and_verify
-        from planner.plan.document import parse_plan
         from planner.plan.mission import build_mission
 
-        uav = parse_plan(doc).uav(self.me)
+        uav = plan.uav(self.me)
         position = await asyncio.to_thread(self.link.position, self.options.join_timeout_s)
         items = build_mission(uav, position, self.home, altitude_frame=self.options.altitude_frame)
         try:
