@@ -16,12 +16,8 @@ from planner.plan.document import frame_json, layers_of, uavs_of
 from planner.scenario import Scenario, build_formation, load_scenario
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "check",
-        help="validate a scenario; print its layers and the paper objective's closed-form optimum",
-        description=__doc__,
-    )
+def configure(p: argparse.ArgumentParser) -> None:
+    p.description = __doc__
     p.add_argument("scenario", type=Path, help="scenario TOML file")
     p.add_argument("--json", type=Path, metavar="FILE", help="also write the report as JSON")
     p.set_defaults(func=run)

@@ -12,12 +12,8 @@ from pathlib import Path
 EXPERIMENT_NUMBERS = (1, 2, 3)
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "experiments",
-        help="run the paper's three experiments with DSSPA, PSO and MA; write plots and a report",
-        description=__doc__,
-    )
+def configure(p: argparse.ArgumentParser) -> None:
+    p.description = __doc__
     p.add_argument(
         "--out",
         type=Path,

@@ -48,8 +48,8 @@ def _nack(text: str) -> int:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("mock-vehicle", help="run a mock MAVLink vehicle", description=__doc__)
+def configure(p: argparse.ArgumentParser) -> None:
+    p.description = __doc__
     p.add_argument(
         "--listen",
         required=True,

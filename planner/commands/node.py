@@ -29,13 +29,8 @@ if TYPE_CHECKING:
 KEY_ENV = "PARALLAX_MISSION_KEY"
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "node",
-        help="run one UAV's onboard planner node",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def configure(p: argparse.ArgumentParser) -> None:
+    p.description = __doc__
     p.add_argument("--config", type=Path, metavar="NODE.toml", help="node configuration file")
     p.add_argument("--scenario", type=Path, metavar="FILE", help="scenario TOML")
     p.add_argument("--id", type=int, metavar="N", help="this UAV's id")

@@ -30,12 +30,8 @@ class ReferenceUnavailableError(PlannerError):
     """``--reference`` was asked for but :mod:`planner.core.baselines.reference` cannot be used."""
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "plan",
-        help="plan the formation with DSSPA (all nodes simulated in-process)",
-        description=__doc__,
-    )
+def configure(p: argparse.ArgumentParser) -> None:
+    p.description = __doc__
     p.add_argument("scenario", type=Path, help="scenario TOML file")
     p.add_argument("--objective", choices=OBJECTIVES, help="override [objective].name")
     p.add_argument("--form", choices=PAPER_FORMS, help="override [objective].form (paper)")

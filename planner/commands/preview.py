@@ -19,13 +19,8 @@ from planner.plan.document import load_plan
 from planner.scenario import load_scenario
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "preview",
-        help="ground-station view: watch the consensus, see the plan",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def configure(p: argparse.ArgumentParser) -> None:
+    p.description = __doc__
     p.add_argument("--scenario", type=Path, required=True, metavar="FILE")
     p.add_argument(
         "--connect",

@@ -24,10 +24,8 @@ def _kill(text: str) -> tuple[int, float]:
         raise argparse.ArgumentTypeError(f"{text!r}: use ID@SECONDS, e.g. 7@0.5") from None
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "swarm", help="local formation demo: a node and a mock vehicle per UAV", description=__doc__
-    )
+def configure(p: argparse.ArgumentParser) -> None:
+    p.description = __doc__
     p.add_argument("scenario", type=Path, help="scenario TOML")
     p.add_argument("--objective", choices=("paper", "crlb"))
     p.add_argument("--link-loss", type=float, metavar="P", help="drop probability per link")

@@ -30,12 +30,8 @@ def _positive(text: str) -> float:
     return value
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "upload",
-        help="upload a UAV's mission from a plan file to its vehicle, read back and compare",
-        description=__doc__,
-    )
+def configure(p: argparse.ArgumentParser) -> None:
+    p.description = __doc__
     p.add_argument("--vehicle", required=True, metavar="URL", help="e.g. udpout:127.0.0.1:14550")
     p.add_argument("--plan", required=True, type=Path, metavar="PLAN.json", help="plan JSON")
     p.add_argument("--id", required=True, type=int, metavar="N", help="UAV id in the plan")
