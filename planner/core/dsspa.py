@@ -251,21 +251,10 @@ def target_estimate(problem: Problem, config: DsspaConfig, node_id: int, round: 
     return t + rng.normal(0.0, config.estimate_sigma_m, 3)
 
 
-def _project(problem: Problem, w: np.ndarray) -> np.ndarray:
-    return problem.project(w)
-
-
-def _clip_radii(problem: Problem, w: np.ndarray) -> np.ndarray:
-    out = np.array(w, float)
-    c = problem.constraints
-    out[0::2] = np.minimum(np.maximum(out[0::2], c.rho_lo), c.rho_hi)
-    return out
-
-
 def init_state(problem: Problem, node_id: int, x0: np.ndarray | None = None) -> NodeState:
     """Round −1 state of node ``node_id``: z = x0 (default ``problem.x_init``), y = 1."""
     x0 = np.array(problem.x_init if x0 is None else x0, float)
-    return NodeState(id=node_id, round=-1, z=x0, y=1.0, x=_project(problem, x0))
+    return NodeState(id=node_id, round=-1, z=x0, y=1.0, x=problem.project(x0))
 
 
 # --- the step -----------------------------------------------------------------------------
@@ -328,7 +317,7 @@ def fuse(state: NodeState, inbox: Iterable[Message], round: int, *, problem: Pro
             proposals.append(m.best)
     if latest:
         dis = distance(np.array([latest[j].x for j in sorted(latest)]), state.x)
-    v = _project(problem, z / y)
+    v = problem.project(z / y)
     new = replace(state, z=z, y=y, recv=recv, last_ack=acks)
     return Fused(new, v, tuple(sorted(latest)), dis if latest else math.nan, tuple(proposals))
 
@@ -358,8 +347,8 @@ def advance(
         z = np.array(z)
         z[0::2] = y * held
         ratio[0::2] = held
-    w = _clip_radii(problem, ratio)
-    x = _project(problem, w)
+    w = problem.constraints.clip_radii(ratio)
+    x = problem.project(w)
     step_len = distance(x, s.x) if s.round >= 0 else math.inf
     # a radius pinned at a bound by a copy whose own step points back inside is not settled
     move = config.alpha(round) * p[0::2] * np.asarray(gradient, float)[0::2] / y
@@ -372,7 +361,7 @@ def advance(
         num, den = k * w, float(k)
     else:
         num, den = s.avg_num + k * w, s.avg_den + k
-    x_avg = _project(problem, num / den)
+    x_avg = problem.project(num / den)
     # convergence
     stable = s.stable
     dis = fused.disagreement

@@ -306,7 +306,12 @@ def unit_pairs(formation: Formation) -> list[tuple[int, int]]:
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray:
     """Wrap angles to [−π, π] with IEEE remainder (exact, so wrapping twice changes nothing)."""
-    return np.vectorize(lambda v: math.remainder(v, 2.0 * math.pi), otypes=[float])(a)
+    flat = np.asarray(a, float).ravel()
+    wrapped = np.array([math.remainder(v, _TWO_PI) for v in flat], dtype=float)
+    return wrapped.reshape(np.shape(a))
+
+
+_TWO_PI = 2.0 * math.pi
 
 
 @dataclass(frozen=True)
@@ -317,11 +322,16 @@ class ConstraintSet:
     rho_hi: np.ndarray
 
     def project(self, x: np.ndarray) -> np.ndarray:
-        """Ω_X(x): clip the radii to their bounds, wrap the rotations to [−π, π]."""
-        x = np.asarray(x, float)
-        out = np.empty_like(x)
-        out[0::2] = np.clip(x[0::2], self.rho_lo, self.rho_hi)
-        out[1::2] = wrap_angle(x[1::2])
+        """Ω_X(x): clip the radii to their bounds, wrap the rotations to [−π, π]
+        (the one projection of the project)."""
+        out = self.clip_radii(x)
+        out[1::2] = wrap_angle(out[1::2])
+        return out
+
+    def clip_radii(self, x: np.ndarray) -> np.ndarray:
+        """x with its radii clipped to [ρ_lo, ρ_hi] and its rotations as they are (a copy)."""
+        out = np.array(x, float)
+        out[0::2] = np.minimum(np.maximum(out[0::2], self.rho_lo), self.rho_hi)
         return out
 
     def contains(self, x: np.ndarray) -> bool:

@@ -49,7 +49,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.core import formation as fm
-from planner.core import gdop
+from planner.core import gdop, kernels
+from planner.core.slots import SlotGeometry
 
 OBJECTIVES = ("paper", "crlb")
 """The objectives (module docstring)."""
@@ -83,10 +84,12 @@ class Problem:
     current_by_id: dict[int, np.ndarray]
     x_init: np.ndarray = field(repr=False)
     owner_row: dict[int, int] = field(repr=False)
-    _geo: _Geometry = field(init=False, repr=False, compare=False)
+    _geo: SlotGeometry = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "_geo", _Geometry.of(self))
+        object.__setattr__(
+            self, "_geo", SlotGeometry.of(self.formation, self.owner_row, self.sigma_by_id)
+        )
 
     # --- derived, cached -------------------------------------------------------------
 
@@ -107,17 +110,21 @@ class Problem:
     def constraints(self) -> fm.ConstraintSet:
         return self._geo.constraints
 
+    @property
+    def _axis(self) -> np.ndarray:
+        return self.formation.basis[:, 2]
+
+    @property
+    def _base(self) -> float:
+        return self.formation.baseline_m
+
     def _row_sigma(self) -> np.ndarray:
         """σ of the owner of each slot row, ``(N,)``."""
         return self._geo.sigma
 
     def project(self, x: np.ndarray) -> np.ndarray:
-        """Ω_X(x): radii clipped to their bounds, rotations wrapped to [−π, π]."""
-        g = self._geo
-        out = np.array(x, float)
-        out[0::2] = np.minimum(np.maximum(out[0::2], g.rho_lo), g.rho_hi)
-        out[1::2] = [math.remainder(v, _TWO_PI) for v in out[1::2]]
-        return out
+        """Ω_X(x) (:meth:`planner.core.formation.ConstraintSet.project`)."""
+        return self.constraints.project(x)
 
     # --- positions ------------------------------------------------------------------
 
@@ -176,7 +183,7 @@ class Problem:
         m = len(rows)
         dp = np.zeros_like(p)
         if self.objective == "crlb":
-            costs, g_dp = _network_gdop_batch(p, targets, geo.sigma)
+            costs, g_dp = kernels.network_gdop_batch(p, targets, geo.sigma)
             costs = costs / self.n_uavs
             dp += g_dp / self.n_uavs
         if self.transit_weight > 0.0:
@@ -208,7 +215,7 @@ class Problem:
         sig = geo.sigma
         si2 = sig[pairs[..., 0]] ** 2
         sj2 = sig[pairs[..., 1]] ** 2
-        cost, g_i, g_j = _unit_kernel(di, dj, si2, sj2, self.form, self.formation.baseline_m)
+        cost, g_i, g_j = kernels.unit_kernel(di, dj, si2, sj2, self.form, self.formation.baseline_m)
         half = 0.5 * valid
         with np.errstate(invalid="ignore"):
             costs = np.sum(np.where(valid, half * cost, 0.0), axis=1)
@@ -241,9 +248,15 @@ class Problem:
         t = self.formation.target_enu_m if target_enu is None else np.asarray(target_enu, float)
         p = fm.slot_positions(np.asarray(x, float), self.formation)
         if self.objective == "crlb":
-            return _network_gdop_and_grad(p, t, self._row_sigma(), self, want_grad=False)[0]
+            return kernels.network_gdop_and_grad(
+                p, t, self._row_sigma(), self.error_model, self._axis, False
+            )[0]
         units = np.array(fm.unit_pairs(self.formation), dtype=int).reshape(-1, 2)
-        return float(np.sum(_unit_costs(p, t, self._row_sigma(), units, self, False)[0]))
+        return float(
+            np.sum(
+                kernels.unit_costs(p, t, self._row_sigma(), units, self.form, self._base, False)[0]
+            )
+        )
 
     def gdop_and_bound_m(self, positions_by_id: Mapping[int, np.ndarray]) -> tuple[float, float]:
         """(network GDOP, physical lower bound) in metres of UAVs at ``positions_by_id``
@@ -273,13 +286,15 @@ class Problem:
         row = self.owner_row[uav_id]
         dp = np.zeros_like(p) if want_grad else None
         if self.objective == "crlb":
-            g_val, g_dp = _network_gdop_and_grad(p, t, sig, self, want_grad)
+            g_val, g_dp = kernels.network_gdop_and_grad(
+                p, t, sig, self.error_model, self._axis, want_grad
+            )
             f = g_val / self.n_uavs
             if dp is not None and g_dp is not None:
                 dp += g_dp / self.n_uavs
         else:
             units = self._geo.units_of[row]
-            costs, c_dp = _unit_costs(p, t, sig, units, self, want_grad)
+            costs, c_dp = kernels.unit_costs(p, t, sig, units, self.form, self._base, want_grad)
             f = 0.5 * float(np.sum(costs))
             if dp is not None and c_dp is not None:
                 dp += 0.5 * c_dp
@@ -301,11 +316,15 @@ class Problem:
         sig = self._row_sigma()
         dp = np.zeros_like(p) if want_grad else None
         if self.objective == "crlb":
-            f, g_dp = _network_gdop_and_grad(p, t, sig, self, want_grad)
+            f, g_dp = kernels.network_gdop_and_grad(
+                p, t, sig, self.error_model, self._axis, want_grad
+            )
             if dp is not None and g_dp is not None:
                 dp += g_dp
         else:
-            costs, c_dp = _unit_costs(p, t, sig, self._geo.units, self, want_grad)
+            costs, c_dp = kernels.unit_costs(
+                p, t, sig, self._geo.units, self.form, self._base, want_grad
+            )
             f = float(np.sum(costs))
             if dp is not None and c_dp is not None:
                 dp += c_dp
@@ -320,153 +339,6 @@ class Problem:
         if dp is None or j_rho is None or j_phi is None:
             return f, None
         return f, self._geo.chain(dp, j_rho, j_phi)
-
-
-_TWO_PI = 2.0 * math.pi
-
-
-@dataclass(frozen=True)
-class _Geometry:
-    """Per-row constants of a problem, precomputed for fast vectorised evaluation."""
-
-    layer: np.ndarray  # (N,) layer of each slot row
-    k: np.ndarray  # (N,) index of the slot in its layer
-    centre: np.ndarray  # (N, 3) ring centre T + h_q n of the row's layer
-    e1: np.ndarray
-    e2: np.ndarray
-    multi: np.ndarray  # (Q+1,) layer has more than one UAV
-    sizes: np.ndarray  # (Q+1,)
-    rho_lo: np.ndarray
-    rho_hi: np.ndarray
-    sigma: np.ndarray  # (N,) σ of each row's owner
-    units: np.ndarray  # (U, 2) all unit pairs
-    units_of: dict[int, np.ndarray]  # row -> its unit pairs
-    constraints: fm.ConstraintSet
-
-    @staticmethod
-    def of(problem: Problem) -> _Geometry:
-        f = problem.formation
-        e1, e2, n = f.basis.T
-        layer = np.concatenate([np.full(lay.size, q) for q, lay in enumerate(f.layers)])
-        k = np.concatenate([np.arange(lay.size) for lay in f.layers])
-        centres = np.array([f.target_enu_m + lay.offset_m * n for lay in f.layers])
-        sig = np.empty(len(layer))
-        for uid, row in problem.owner_row.items():
-            sig[row] = problem.sigma_by_id[uid]
-        units = np.array(fm.unit_pairs(f), dtype=int).reshape(-1, 2)
-        units_of = {r: units[(units[:, 0] == r) | (units[:, 1] == r)] for r in range(len(layer))}
-        cs = f.constraint_set()
-        return _Geometry(
-            layer=layer,
-            k=k.astype(float),
-            centre=centres[layer],
-            e1=e1,
-            e2=e2,
-            multi=np.array([lay.size > 1 for lay in f.layers]),
-            sizes=np.array([lay.size for lay in f.layers]),
-            rho_lo=cs.rho_lo,
-            rho_hi=cs.rho_hi,
-            sigma=sig,
-            units=units,
-            units_of=units_of,
-            constraints=cs,
-        )
-
-    def slots(
-        self, x: np.ndarray, baseline_m: float, want_jac: bool
-    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-        """Slot positions ``(N, 3)`` and, if asked, ∂p/∂ρ and ∂p/∂φ of each row."""
-        rho = x[0::2]
-        phi = x[1::2]
-        ratio = np.minimum(1.0, baseline_m / (2.0 * rho))
-        if np.any(baseline_m / (2.0 * rho[self.multi]) > 1.0 + 1e-12):
-            fm.ring_step(float(np.min(rho[self.multi])), baseline_m)  # raises
-        step = np.where(self.multi, 2.0 * np.arcsin(ratio), 0.0)
-        r = rho[self.layer]
-        a = phi[self.layer] + step[self.layer] * self.k
-        ca, sa = np.cos(a), np.sin(a)
-        radial = ca[:, None] * self.e1 + sa[:, None] * self.e2
-        p = self.centre + r[:, None] * radial
-        if not want_jac:
-            return p, None, None
-        dstep = np.where(
-            self.multi, -(baseline_m / rho**2) / np.sqrt(np.maximum(1e-300, 1.0 - ratio**2)), 0.0
-        )
-        tangent = -sa[:, None] * self.e1 + ca[:, None] * self.e2
-        j_phi = r[:, None] * tangent
-        j_rho = radial + (r * self.k * dstep[self.layer])[:, None] * tangent
-        return p, j_rho, j_phi
-
-    def slots_batch(
-        self, xs: np.ndarray, baseline_m: float
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`slots` of many copies ``(M, n)``: positions and Jacobians ``(M, N, 3)``."""
-        rho = xs[:, 0::2]
-        phi = xs[:, 1::2]
-        ratio = np.minimum(1.0, baseline_m / (2.0 * rho))
-        multi = self.multi[None, :]
-        if np.any((baseline_m / (2.0 * rho) > 1.0 + 1e-12) & multi):
-            fm.ring_step(float(np.min(rho[:, self.multi])), baseline_m)  # raises
-        step = np.where(multi, 2.0 * np.arcsin(ratio), 0.0)
-        dstep = np.where(
-            multi, -(baseline_m / rho**2) / np.sqrt(np.maximum(1e-300, 1.0 - ratio**2)), 0.0
-        )
-        r = rho[:, self.layer]
-        a = phi[:, self.layer] + step[:, self.layer] * self.k
-        ca, sa = np.cos(a), np.sin(a)
-        radial = ca[..., None] * self.e1 + sa[..., None] * self.e2
-        tangent = -sa[..., None] * self.e1 + ca[..., None] * self.e2
-        p = self.centre[None] + r[..., None] * radial
-        j_phi = r[..., None] * tangent
-        j_rho = radial + (r * self.k * dstep[:, self.layer])[..., None] * tangent
-        return p, j_rho, j_phi
-
-    def rows_batch(
-        self, xs: np.ndarray, cols: np.ndarray, baseline_m: float
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Positions and Jacobians ``(M, K, 3)`` of slot rows ``cols`` ``(M, K)``, row m of
-        ``cols`` taken at copy ``xs[m]``."""
-        lay = self.layer[cols]
-        mi = np.arange(len(xs))[:, None]
-        rho = xs[mi, 2 * lay]
-        phi = xs[mi, 2 * lay + 1]
-        multi = self.multi[lay]
-        ratio = np.minimum(1.0, baseline_m / (2.0 * rho))
-        if np.any((baseline_m / (2.0 * rho) > 1.0 + 1e-12) & multi):
-            fm.ring_step(float(np.min(rho[multi])), baseline_m)  # raises
-        step = np.where(multi, 2.0 * np.arcsin(ratio), 0.0)
-        dstep = np.where(
-            multi, -(baseline_m / rho**2) / np.sqrt(np.maximum(1e-300, 1.0 - ratio**2)), 0.0
-        )
-        kk = self.k[cols]
-        a = phi + step * kk
-        ca, sa = np.cos(a), np.sin(a)
-        radial = ca[..., None] * self.e1 + sa[..., None] * self.e2
-        tangent = -sa[..., None] * self.e1 + ca[..., None] * self.e2
-        p = self.centre[cols] + rho[..., None] * radial
-        j_phi = rho[..., None] * tangent
-        j_rho = radial + (rho * kk * dstep)[..., None] * tangent
-        return p, j_rho, j_phi
-
-    def chain_batch(self, dp: np.ndarray, j_rho: np.ndarray, j_phi: np.ndarray) -> np.ndarray:
-        """:meth:`chain` of many copies: ``(M, N, 3)`` → ``(M, n)``."""
-        per_rho = np.einsum("mij,mij->mi", dp, j_rho)
-        per_phi = np.einsum("mij,mij->mi", dp, j_phi)
-        starts = np.concatenate([[0], np.cumsum(self.sizes)[:-1]])
-        g = np.empty((dp.shape[0], 2 * len(self.sizes)))
-        g[:, 0::2] = np.add.reduceat(per_rho, starts, axis=1)
-        g[:, 1::2] = np.add.reduceat(per_phi, starts, axis=1)
-        return g
-
-    def chain(self, dp: np.ndarray, j_rho: np.ndarray, j_phi: np.ndarray) -> np.ndarray:
-        """Gradient w.r.t. x from ∂/∂p ``(N, 3)``."""
-        per_rho = np.einsum("ij,ij->i", dp, j_rho)
-        per_phi = np.einsum("ij,ij->i", dp, j_phi)
-        nq = len(self.sizes)
-        g = np.empty(2 * nq)
-        g[0::2] = np.bincount(self.layer, per_rho, minlength=nq)
-        g[1::2] = np.bincount(self.layer, per_phi, minlength=nq)
-        return g
 
 
 # --- building -------------------------------------------------------------------------------
@@ -548,201 +420,3 @@ def make_problem(
         x_init=x0,
         owner_row=owner,
     )
-
-
-# --- geometry kernels -----------------------------------------------------------------------
-
-
-def _network_gdop_and_grad(
-    p: np.ndarray, target: np.ndarray, sigma: np.ndarray, problem: Problem, want_grad: bool
-) -> tuple[float, np.ndarray | None]:
-    """Network GDOP G of sensors ``p`` ``(N, 3)`` and ∂G/∂p ``(N, 3)``.
-
-    dG = −trace(F⁻² dF) / (2G); with A = F⁻², ∂G/∂S_i = ∂_d tr(A F_i(d)) / (2G) at
-    d = T − S_i (the minus of ∂d/∂S cancels the one of dG).
-    """
-    axis = problem.formation.basis[:, 2]
-    d = target - p
-    r2 = np.einsum("ij,ij->i", d, d)
-    s2 = sigma**2
-    if problem.error_model == "isotropic":
-        # F = Σ c_i (I − u_i u_iᵀ), c_i = 1/(σ_i² R_i²)
-        c = 1.0 / (s2 * r2)
-        info = np.eye(3) * c.sum() - np.einsum("i,ij,ik->jk", c / r2, d, d)
-    else:
-        info = gdop.fisher_information(p, target, sigma, problem.error_model, axis)
-    g_val = _gdop_of(info)
-    if not want_grad:
-        return g_val, None
-    if not math.isfinite(g_val):
-        return g_val, np.zeros_like(p)
-    inv = np.linalg.inv(info)
-    a_mat = inv @ inv
-    if problem.error_model == "isotropic":
-        ad = d @ a_mat  # A symmetric
-        dad = np.einsum("ij,ij->i", ad, d)
-        tr_a = float(np.trace(a_mat))
-        # φ(d) = tr A /(σ² R²) − dᵀAd /(σ² R⁴)
-        grad_d = (
-            (-2.0 * tr_a / (s2 * r2**2))[:, None] * d
-            - (2.0 / (s2 * r2**2))[:, None] * ad
-            + (4.0 * dad / (s2 * r2**3))[:, None] * d
-        )
-    else:
-        grad_d = _azel_trace_grad(d, sigma, a_mat, axis)
-    return g_val, grad_d / (2.0 * g_val)
-
-
-def _network_gdop_batch(
-    p: np.ndarray, targets: np.ndarray, sigma: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Isotropic network GDOP of many formations ``(M, N, 3)`` and ∂G/∂p ``(M, N, 3)``."""
-    d = targets[:, None, :] - p
-    r2 = np.einsum("mij,mij->mi", d, d)
-    s2 = (sigma**2)[None, :]
-    c = 1.0 / (s2 * r2)
-    info = np.eye(3)[None] * c.sum(axis=1)[:, None, None] - np.einsum(
-        "mi,mij,mik->mjk", c / r2, d, d
-    )
-    eig = np.linalg.eigvalsh(0.5 * (info + np.swapaxes(info, 1, 2)))
-    ok = (eig[:, 0] > eig[:, -1] * 1e-14) & (eig[:, 0] > 0.0)
-    g_val = np.full(len(p), np.inf)
-    grad = np.zeros_like(p)
-    if not np.any(ok):
-        return g_val, grad
-    inv = np.linalg.inv(info[ok])
-    g_val[ok] = np.sqrt(np.sum(1.0 / eig[ok], axis=1))
-    a_mat = inv @ inv
-    dd = d[ok]
-    rr = r2[ok]
-    ss = np.broadcast_to(s2, rr.shape)
-    ad = np.einsum("mij,mjk->mik", dd, a_mat)
-    dad = np.einsum("mij,mij->mi", ad, dd)
-    tr_a = np.trace(a_mat, axis1=1, axis2=2)[:, None]
-    grad_d = (
-        (-2.0 * tr_a / (ss * rr**2))[..., None] * dd
-        - (2.0 / (ss * rr**2))[..., None] * ad
-        + (4.0 * dad / (ss * rr**3))[..., None] * dd
-    )
-    grad[ok] = grad_d / (2.0 * g_val[ok])[:, None, None]
-    return g_val, grad
-
-
-def _unit_kernel(
-    di: np.ndarray, dj: np.ndarray, si2: np.ndarray, sj2: np.ndarray, form: str, base: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Unit GDOPs of lines of sight ``di``, ``dj`` (``(..., 3)``, d = T − S) and ∂U/∂S_i,
-    ∂U/∂S_j (``(..., 3)``); σ² arrays broadcast against ``di[..., 0]``."""
-    w = _cross(di, dj)
-    m = np.sqrt(np.einsum("...k,...k->...", w, w))
-    ri2 = np.einsum("...k,...k->...", di, di)
-    rj2 = np.einsum("...k,...k->...", dj, dj)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        if form == "exact":
-            nn = si2 * ri2 + sj2 * rj2
-            cost = np.sqrt(nn) * np.sqrt(ri2) * np.sqrt(rj2) / m
-            dm_di = _cross(dj, w) / m[..., None]
-            dm_dj = _cross(w, di) / m[..., None]
-            dlog_di = (si2 / nn)[..., None] * di + di / ri2[..., None] - dm_di / m[..., None]
-            dlog_dj = (sj2 / nn)[..., None] * dj + dj / rj2[..., None] - dm_dj / m[..., None]
-        else:
-            c = np.einsum("...k,...k->...", di, dj)
-            gamma = np.arctan2(m, c)
-            cost = base * np.sqrt(si2 + sj2) / gamma**2
-            denom = (m**2 + c**2)[..., None]
-            dg_di = (c[..., None] * _cross(dj, w) / m[..., None] - m[..., None] * dj) / denom
-            dg_dj = (c[..., None] * _cross(w, di) / m[..., None] - m[..., None] * di) / denom
-            dlog_di = -2.0 * dg_di / gamma[..., None]
-            dlog_dj = -2.0 * dg_dj / gamma[..., None]
-    return cost, -cost[..., None] * dlog_di, -cost[..., None] * dlog_dj
-
-
-def _gdop_of(info: np.ndarray) -> float:
-    """sqrt(trace(F⁻¹)), ``inf`` where F is singular (:func:`gdop.gdop_from_information`)."""
-    return gdop.gdop_from_information(info)
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of ``(N, 3)`` arrays (faster than ``np.cross`` for small N)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
-
-
-def _azel_info_trace(d: np.ndarray, sigma: np.ndarray, a_mat: np.ndarray, n: np.ndarray):
-    """tr(A F_i(d)) of the azel model for each row of d (works on complex input)."""
-    along = d @ n
-    horiz = d - along[:, None] * n
-    rho = np.sqrt(np.sum(horiz * horiz, axis=1))
-    r2 = rho**2 + along**2
-    u_h = horiz / rho[:, None]
-    g_phi = np.cross(n, u_h) / rho[:, None]
-    g_theta = (rho[:, None] * n - along[:, None] * u_h) / r2[:, None]
-    q_phi = np.einsum("ij,jk,ik->i", g_phi, a_mat, g_phi)
-    q_theta = np.einsum("ij,jk,ik->i", g_theta, a_mat, g_theta)
-    return (q_phi + q_theta) / sigma**2
-
-
-def _azel_trace_grad(d: np.ndarray, sigma: np.ndarray, a_mat: np.ndarray, n: np.ndarray):
-    """∂_d tr(A F_i(d)) ``(N, 3)`` by complex-step differentiation (step 1e-20 · |d|)."""
-    out = np.empty_like(d)
-    scale = np.linalg.norm(d, axis=1)
-    h = 1e-20 * scale
-    for k in range(3):
-        dc = d.astype(complex)
-        dc[:, k] += 1j * h
-        out[:, k] = _azel_info_trace(dc, sigma, a_mat, n).imag / h
-    return out
-
-
-def _unit_costs(
-    p: np.ndarray,
-    target: np.ndarray,
-    sigma: np.ndarray,
-    units: np.ndarray,
-    problem: Problem,
-    want_grad: bool,
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """Unit GDOPs ``(U,)`` of the pairs ``units`` and the gradient of their sum w.r.t. p."""
-    if len(units) == 0:
-        return np.zeros(0), (np.zeros_like(p) if want_grad else None)
-    i, j = units[:, 0], units[:, 1]
-    di, dj = target - p[i], target - p[j]
-    w = _cross(di, dj)
-    m = np.sqrt(np.einsum("ij,ij->i", w, w))
-    ri2 = np.einsum("ij,ij->i", di, di)
-    rj2 = np.einsum("ij,ij->i", dj, dj)
-    si2, sj2 = sigma[i] ** 2, sigma[j] ** 2
-    if problem.form == "exact":
-        # U = sqrt(σi² Ri² + σj² Rj²) · Ri Rj / |di × dj|
-        nn = si2 * ri2 + sj2 * rj2
-        ri, rj = np.sqrt(ri2), np.sqrt(rj2)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            cost = np.sqrt(nn) * ri * rj / m
-        if not want_grad:
-            return cost, None
-        dm_di = _cross(dj, w) / m[:, None]
-        dm_dj = _cross(w, di) / m[:, None]
-        dlog_di = (si2 / nn)[:, None] * di + di / ri2[:, None] - dm_di / m[:, None]
-        dlog_dj = (sj2 / nn)[:, None] * dj + dj / rj2[:, None] - dm_dj / m[:, None]
-    else:
-        # U* = l sqrt(σi² + σj²) / γ², γ = atan2(|di × dj|, di·dj)
-        c = np.einsum("ij,ij->i", di, dj)
-        gamma = np.arctan2(m, c)
-        coef = problem.formation.baseline_m * np.sqrt(si2 + sj2)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            cost = coef / gamma**2
-        if not want_grad:
-            return cost, None
-        denom = (m**2 + c**2)[:, None]
-        dg_di = (c[:, None] * _cross(dj, w) / m[:, None] - m[:, None] * dj) / denom
-        dg_dj = (c[:, None] * _cross(w, di) / m[:, None] - m[:, None] * di) / denom
-        dlog_di = -2.0 * dg_di / gamma[:, None]
-        dlog_dj = -2.0 * dg_dj / gamma[:, None]
-    # ∂U/∂S = −U ∂log U/∂d
-    dp = np.zeros_like(p)
-    np.add.at(dp, i, -cost[:, None] * dlog_di)
-    np.add.at(dp, j, -cost[:, None] * dlog_dj)
-    return cost, dp
