@@ -130,44 +130,86 @@ def load_scenario(path: str | Path) -> Scenario:
 def parse_scenario(text: str, name: str = "scenario") -> Scenario:
     """Validate a scenario given as TOML text."""
     root = Table(parse_toml(text, "<file>"), "")
-
-    mission = root.table("mission")
-    assert mission is not None
-    mission_name = mission.get("name", "str", name)
-    description = mission.get("description", "str", "")
-    origin_t = mission.table("origin")
-    assert origin_t is not None
-    origin = GeodeticOrigin(
-        origin_t.get("lat_deg", "float", max=90.0),
-        origin_t.get("lon_deg", "float", max=180.0),
-        origin_t.get("alt_m", "float"),
-    )
-    if origin.lat_deg < -90.0:
-        raise ScenarioError("mission.origin.lat_deg", f"must be ≥ -90, got {origin.lat_deg}")
-    if origin.lon_deg < -180.0:
-        raise ScenarioError("mission.origin.lon_deg", f"must be ≥ -180, got {origin.lon_deg}")
-    origin_t.done()
-    mission.done()
-
-    target_t = root.table("target")
-    assert target_t is not None
+    mission_name, description, origin = _mission(_required(root, "mission"), name)
+    target_t = _required(root, "target")
     target = _position(target_t, origin)
     target_t.done()
+    form = _formation(_required(root, "formation"), origin, target)
+    uavs = _uavs(root, form, origin)
+    _check_listed(form.layers, uavs)
+    objective = _objective(root.table("objective", required=False))
+    dsspa = _dsspa(root.table("dsspa", required=False))
+    comm = _comm(root.table("comm", required=False), {u.id for u in uavs})
+    root.done()
+    scenario = Scenario(
+        name=mission_name,
+        description=description,
+        origin=origin,
+        target_enu_m=target,
+        layer_axis=form.layer_axis,
+        safe_separation_m=form.safe_separation_m,
+        baseline_m=form.baseline_m,
+        min_separation_m=form.min_separation_m,
+        rho_hi_m=form.rho_hi_m,
+        standoff_m=form.standoff_m,
+        error_model=form.error_model,
+        layers=form.layers,
+        uavs=uavs,
+        objective=objective,
+        dsspa=dsspa,
+        comm=comm,
+    )
+    build_formation(scenario)  # geometry checks: reachable layers, bounds
+    return scenario
 
-    form = root.table("formation")
-    assert form is not None
-    axis_raw = form.data.get("layer_axis", "up")
-    form.used.add("layer_axis")
+
+def _required(t: Table, key: str) -> Table:
+    sub = t.table(key)
+    assert sub is not None
+    return sub
+
+
+def _mission(mission: Table, name: str) -> tuple[str, str, GeodeticOrigin]:
+    mission_name = mission.get("name", "str", name)
+    description = mission.get("description", "str", "")
+    origin_t = _required(mission, "origin")
+    origin = GeodeticOrigin(
+        origin_t.get("lat_deg", "float", min=-90.0, max=90.0),
+        origin_t.get("lon_deg", "float", min=-180.0, max=180.0),
+        origin_t.get("alt_m", "float"),
+    )
+    origin_t.done()
+    mission.done()
+    return mission_name, description, origin
+
+
+@dataclass(frozen=True)
+class _FormationFields:
+    layer_axis: str | tuple[float, float, float]
+    safe_separation_m: float
+    baseline_m: float
+    min_separation_m: float
+    rho_hi_m: float
+    standoff_m: float
+    error_model: str
+    default_sigma: float | None
+    layers: tuple[LayerSpec, ...]
+
+
+def _layer_axis(form: Table) -> str | tuple[float, float, float]:
+    axis_raw = form.raw("layer_axis", "up")
     if isinstance(axis_raw, str):
-        layer_axis: str | tuple[float, float, float] = convert(
-            axis_raw, "str", form.sub("layer_axis"), choices=("up", "east", "north")
-        )
-    else:
-        vec = convert(axis_raw, "vec3", form.sub("layer_axis"))
-        if np.linalg.norm(vec) < 1e-9:
-            raise ScenarioError(form.sub("layer_axis"), "must not be the zero vector")
-        layer_axis = (float(vec[0]), float(vec[1]), float(vec[2]))
-    axis = axis_vector(layer_axis)
+        return convert(axis_raw, "str", form.sub("layer_axis"), choices=("up", "east", "north"))
+    vec = convert(axis_raw, "vec3", form.sub("layer_axis"))
+    if np.linalg.norm(vec) < 1e-9:
+        raise ScenarioError(form.sub("layer_axis"), "must not be the zero vector")
+    layer_axis = (float(vec[0]), float(vec[1]), float(vec[2]))
+    axis_vector(layer_axis)
+    return layer_axis
+
+
+def _formation(form: Table, origin: GeodeticOrigin, target: np.ndarray) -> _FormationFields:
+    layer_axis = _layer_axis(form)
     safe_sep = form.get("safe_separation_m", "float", positive=True)
     baseline = form.get("baseline_m", "float", positive=True)
     if baseline >= safe_sep:
@@ -182,31 +224,17 @@ def parse_scenario(text: str, name: str = "scenario") -> Scenario:
             form.sub("min_separation_m"),
             f"{min_sep} m exceeds the baseline {baseline} m: adjacent UAVs are l apart",
         )
-    rho_hi = form.get("rho_hi_m", "float", positive=True)
-    standoff = form.get("standoff_m", "float", 0.0, nonneg=True)
-    error_model = form.get("error_model", "str", "isotropic", choices=ERROR_MODELS)
-    default_sigma = form.get("sigma_rad", "float", None, positive=True)
-
-    layers: list[LayerSpec] = []
-    for lt in form.tables("layers"):
-        if lt.has("offset_m") == lt.has("altitude_m"):
-            raise ScenarioError(lt.path, "give exactly one of offset_m or altitude_m")
-        if lt.has("altitude_m"):
-            if layer_axis != "up":
-                raise ScenarioError(lt.sub("altitude_m"), 'altitude layers need layer_axis = "up"')
-            offset = lt.get("altitude_m", "float") - origin.alt_m - float(target[2])
-        else:
-            offset = lt.get("offset_m", "float")
-        ids = lt.get("uav_ids", "ints", None)
-        count = lt.get("count", "int", None, min=1)
-        if ids is None and count is None:
-            raise ScenarioError(lt.path, "give count or uav_ids")
-        if ids is not None and count is not None and count != len(ids):
-            raise ScenarioError(lt.sub("count"), f"is {count} but uav_ids lists {len(ids)} UAVs")
-        if ids is not None and not ids:
-            raise ScenarioError(lt.sub("uav_ids"), "must not be empty")
-        lt.done()
-        layers.append(LayerSpec(offset, count if count is not None else len(ids or ()), ids))
+    fields = dict(
+        layer_axis=layer_axis,
+        safe_separation_m=safe_sep,
+        baseline_m=baseline,
+        min_separation_m=min_sep,
+        rho_hi_m=form.get("rho_hi_m", "float", positive=True),
+        standoff_m=form.get("standoff_m", "float", 0.0, nonneg=True),
+        error_model=form.get("error_model", "str", "isotropic", choices=ERROR_MODELS),
+        default_sigma=form.get("sigma_rad", "float", None, positive=True),
+    )
+    layers = tuple(_layer(lt, layer_axis, origin, target) for lt in form.tables("layers"))
     if not layers:
         raise ScenarioError(form.sub("layers"), "needs at least one layer")
     try:
@@ -214,75 +242,82 @@ def parse_scenario(text: str, name: str = "scenario") -> Scenario:
     except GeometryError as exc:
         raise ScenarioError(form.sub("layers"), str(exc)) from None
     form.done()
+    return _FormationFields(layers=layers, **fields)  # type: ignore[arg-type]
 
+
+def _layer(
+    lt: Table,
+    layer_axis: str | tuple[float, float, float],
+    origin: GeodeticOrigin,
+    target: np.ndarray,
+) -> LayerSpec:
+    if lt.has("offset_m") == lt.has("altitude_m"):
+        raise ScenarioError(lt.path, "give exactly one of offset_m or altitude_m")
+    if lt.has("altitude_m"):
+        if layer_axis != "up":
+            raise ScenarioError(lt.sub("altitude_m"), 'altitude layers need layer_axis = "up"')
+        offset = lt.get("altitude_m", "float") - origin.alt_m - float(target[2])
+    else:
+        offset = lt.get("offset_m", "float")
+    ids = lt.get("uav_ids", "ints", None)
+    count = lt.get("count", "int", None, min=1)
+    if ids is None and count is None:
+        raise ScenarioError(lt.path, "give count or uav_ids")
+    if ids is not None and count is not None and count != len(ids):
+        raise ScenarioError(lt.sub("count"), f"is {count} but uav_ids lists {len(ids)} UAVs")
+    if ids is not None and not ids:
+        raise ScenarioError(lt.sub("uav_ids"), "must not be empty")
+    lt.done()
+    return LayerSpec(offset, count if count is not None else len(ids or ()), ids)
+
+
+def _uavs(root: Table, form: _FormationFields, origin: GeodeticOrigin) -> tuple[UavSpec, ...]:
     uavs: list[UavSpec] = []
     seen: dict[int, str] = {}
+    n_layers = len(form.layers)
     for ut in root.tables("uavs"):
         uid = ut.get("id", "int", min=0)
         if uid in seen:
             raise ScenarioError(ut.sub("id"), f"duplicate UAV id {uid} (also {seen[uid]})")
         seen[uid] = ut.sub("id")
         pos = _position(ut, origin)
-        if default_sigma is None:
+        if form.default_sigma is None:
             sigma = ut.get("sigma_rad", "float", positive=True)
         else:
-            sigma = ut.get("sigma_rad", "float", default_sigma, positive=True)
+            sigma = ut.get("sigma_rad", "float", form.default_sigma, positive=True)
         layer_idx = ut.get("layer", "int", None, min=0)
-        if layer_idx is not None and layer_idx >= len(layers):
-            raise ScenarioError(
-                ut.sub("layer"), f"is {layer_idx} but there are {len(layers)} layers"
-            )
+        if layer_idx is not None and layer_idx >= n_layers:
+            raise ScenarioError(ut.sub("layer"), f"is {layer_idx} but there are {n_layers} layers")
         vehicle = ut.get("vehicle", "str", None)
         ut.done()
         uavs.append(UavSpec(uid, pos, sigma, layer_idx, vehicle))
     if len(uavs) < 2:
         raise ScenarioError("uavs", f"needs at least 2 UAVs, got {len(uavs)}")
-    total = sum(layer.count for layer in layers)
+    total = sum(layer.count for layer in form.layers)
     if total != len(uavs):
         raise ScenarioError(
             "formation.layers",
             f"layer counts add up to {total} UAVs but the scenario lists {len(uavs)}",
         )
+    return tuple(uavs)
+
+
+def _check_listed(layers: tuple[LayerSpec, ...], uavs: tuple[UavSpec, ...]) -> None:
+    """The UAVs that layers list exist, agree with their own entries, once each."""
+    by_id = {u.id: u for u in uavs}
     for q, layer in enumerate(layers):
         for uid in layer.uav_ids or ():
-            if uid not in seen:
+            if uid not in by_id:
                 raise ScenarioError(f"formation.layers[{q}].uav_ids", f"UAV {uid} is not in uavs")
-            u = next(u for u in uavs if u.id == uid)
+            u = by_id[uid]
             if u.layer is not None and u.layer != q:
                 raise ScenarioError(
                     f"formation.layers[{q}].uav_ids",
                     f"UAV {uid} is listed in layer {q} but its own entry says layer {u.layer}",
                 )
-    dup = [i for q, layer in enumerate(layers) for i in (layer.uav_ids or ())]
+    dup = [i for layer in layers for i in (layer.uav_ids or ())]
     if len(dup) != len(set(dup)):
         raise ScenarioError("formation.layers", "a UAV is listed in more than one layer")
-
-    objective = _objective(root.table("objective", required=False))
-    dsspa = _dsspa(root.table("dsspa", required=False))
-    comm = _comm(root.table("comm", required=False), set(seen))
-    root.done()
-
-    scenario = Scenario(
-        name=mission_name,
-        description=description,
-        origin=origin,
-        target_enu_m=target,
-        layer_axis=layer_axis,
-        safe_separation_m=safe_sep,
-        baseline_m=baseline,
-        min_separation_m=min_sep,
-        rho_hi_m=rho_hi,
-        standoff_m=standoff,
-        error_model=error_model,
-        layers=tuple(layers),
-        uavs=tuple(uavs),
-        objective=objective,
-        dsspa=dsspa,
-        comm=comm,
-    )
-    del axis
-    build_formation(scenario)  # geometry checks: reachable layers, bounds
-    return scenario
 
 
 def _position(t: Table, origin: GeodeticOrigin) -> np.ndarray:

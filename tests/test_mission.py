@@ -14,7 +14,6 @@ from links.mavlink.items import MissionItem, e7_to_deg
 from links.mavlink.link import GlobalPosition, HomePosition
 from planner.core.frames import GeodeticOrigin
 from planner.errors import ScenarioError
-from planner.plan.document import load_plan, parse_plan
 from planner.plan.mission import (
     MissionBuildError,
     altitude_from_frame,
@@ -23,6 +22,7 @@ from planner.plan.mission import (
     enu_to_item,
     item_to_enu,
 )
+from planner.plan.read import load_plan, parse_plan
 
 M = mavutil.mavlink
 ORIGIN = GeodeticOrigin(47.397742, 8.545594, 488.0)

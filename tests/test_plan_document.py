@@ -11,7 +11,8 @@ import pytest
 from planner.commands.check import check_report
 from planner.commands.plan import plan_report
 from planner.errors import ScenarioError
-from planner.plan.document import Commit, digest_of, load_plan, parse_plan, store_plan
+from planner.plan.document import Commit, digest_of, store_plan
+from planner.plan.read import load_plan, parse_plan
 from planner.runtime.simulate import run_scenario
 from planner.scenario import load_scenario
 

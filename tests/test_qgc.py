@@ -11,9 +11,9 @@ from pymavlink import mavutil
 
 from links.mavlink.autopilots import Autopilot
 from links.mavlink.link import GlobalPosition, HomePosition
-from planner.plan.document import parse_plan
 from planner.plan.mission import build_mission
 from planner.plan.qgc import plan_document, write_plan
+from planner.plan.read import parse_plan
 
 M = mavutil.mavlink
 HOME = HomePosition(47.397742, 8.545594, 488.0)

@@ -23,9 +23,10 @@ from links.mesh.errors import MeshError
 from planner.apps import plots
 from planner.core.frames import enu_to_geodetic
 from planner.errors import PlannerError, ScenarioError
-from planner.plan.document import Plan, parse_plan
+from planner.plan.document import Plan
 from planner.plan.mission import build_mission
 from planner.plan.qgc import write_plan
+from planner.plan.read import parse_plan
 from planner.runtime.groundstation import Observer, observer_config
 from planner.scenario import Scenario
 

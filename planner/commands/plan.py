@@ -141,6 +141,40 @@ def plan_report(
     return plan
 
 
+def summary(
+    plan: Plan, result: Run, scenario: Scenario, *, loss: float, seed: int, wall_s: float
+) -> None:
+    """What ``parallax plan`` prints: the run, each layer's ring, the GDOP figures."""
+    res = result.result
+    print(
+        f"scenario {scenario.name}: objective {plan.objective}, "
+        f"{len(scenario.uavs)} UAVs, link loss {loss:g}, seed {seed}"
+    )
+    ref_name = "the plan" if res.converged else f"UAV {min(res.alive)}'s estimate"
+    print(
+        f"{res.message} after {res.rounds} rounds "
+        f"(first convergence round {res.first_converged}, commit round {res.commit_round}); "
+        f"max node distance to {ref_name} {res.disagreement:.2e}; wall {wall_s:.2f} s"
+    )
+    assert plan.x is not None and plan.layers is not None and plan.run is not None
+    for q, layer in enumerate(plan.layers):
+        rho, phi = plan.x[2 * q], plan.x[2 * q + 1]
+        print(
+            f"  layer {q}: rho = {rho:.3f} m (bounds {layer.rho_lo_m:.2f}.."
+            f"{layer.rho_hi_m:.2f}), rotation = {math.degrees(phi):.4f} deg"
+        )
+    print(
+        f"network GDOP {plan.gdop_m:.3f} m; physical bound {plan.gdop_bound_m:.3f} m; "
+        f"closest pair {plan.run.closest_pair_m:.2f} m"
+    )
+    ref = plan.run.reference
+    if ref is not None:
+        print(
+            f"centralised reference GDOP {ref.gdop_m:.3f} m "
+            f"(DSSPA / reference = {ref.dsspa_over_reference:.6f})"
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     if args.link_loss is not None and not 0.0 <= args.link_loss < 1.0:
@@ -179,35 +213,8 @@ def run(args: argparse.Namespace) -> int:
     plan = plan_report(
         scenario, result, link_loss=loss, seed=seed, wall_s=wall, reference=args.reference
     )
-    res = result.result
-    print(
-        f"scenario {scenario.name}: objective {plan.objective}, "
-        f"{len(scenario.uavs)} UAVs, link loss {loss:g}, seed {seed}"
-    )
-    ref_name = "the plan" if res.converged else f"UAV {min(res.alive)}'s estimate"
-    print(
-        f"{res.message} after {res.rounds} rounds "
-        f"(first convergence round {res.first_converged}, commit round {res.commit_round}); "
-        f"max node distance to {ref_name} {res.disagreement:.2e}; wall {wall:.2f} s"
-    )
-    assert plan.x is not None and plan.layers is not None and plan.run is not None
-    for q, layer in enumerate(plan.layers):
-        rho, phi = plan.x[2 * q], plan.x[2 * q + 1]
-        print(
-            f"  layer {q}: rho = {rho:.3f} m (bounds {layer.rho_lo_m:.2f}.."
-            f"{layer.rho_hi_m:.2f}), rotation = {math.degrees(phi):.4f} deg"
-        )
-    print(
-        f"network GDOP {plan.gdop_m:.3f} m; physical bound {plan.gdop_bound_m:.3f} m; "
-        f"closest pair {plan.run.closest_pair_m:.2f} m"
-    )
-    ref = plan.run.reference
-    if ref is not None:
-        print(
-            f"centralised reference GDOP {ref.gdop_m:.3f} m "
-            f"(DSSPA / reference = {ref.dsspa_over_reference:.6f})"
-        )
+    summary(plan, result, scenario, loss=loss, seed=seed, wall_s=wall)
     if args.json:
         args.json.write_text(json.dumps(plan.to_json(), indent=2) + "\n", encoding="utf-8")
         print(f"wrote {args.json}")
-    return 0 if res.converged else 1
+    return 0 if result.result.converged else 1

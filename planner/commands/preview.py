@@ -15,7 +15,7 @@ from pathlib import Path
 
 from planner.commands.node import read_key
 from planner.errors import ScenarioError
-from planner.plan.document import load_plan
+from planner.plan.read import load_plan
 from planner.scenario import load_scenario
 
 

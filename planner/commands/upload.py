@@ -16,8 +16,8 @@ from links.mavlink.backends import BACKENDS, open_vehicle
 from links.mavlink.errors import MavlinkError
 from links.mavlink.link import upload_and_verify
 from links.mavlink.protocol import Timeouts
-from planner.plan.document import load_plan
 from planner.plan.mission import ALTITUDE_FRAMES, build_mission
+from planner.plan.read import load_plan
 
 
 def _positive(text: str) -> float:
