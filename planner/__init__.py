@@ -1,9 +1,17 @@
-"""parallax planner: the numeric core (frames, bearings, GDOP, formation, DSSPA) and the
-onboard services that compose it with the transports in :mod:`links`.
+"""parallax: distributed formation planning for bearing-only UAVs.
 
-Core modules (numpy, scipy, pymap3d and the standard library only; no I/O, clocks or
-sockets): ``frames``, ``bearings``, ``gdop``, ``formation``, ``scenario`` (parsing of an
-already-read TOML text is pure; reading the file is done by the caller).
+The package's folders are its architecture (docs/architecture.md):
+
+- :mod:`planner.core` — the numeric core: frames, bearings, GDOP, formation, objectives,
+  DSSPA, agreement, graphs, the baselines; pure (no I/O, clocks, sockets or logging);
+- :mod:`planner.config` and :mod:`planner.scenario` — reading and validating a mission;
+- :mod:`planner.assemble` — a scenario composed into what DSSPA runs on;
+- :mod:`planner.plan` — the plan document, the MAVLink mission and the QGC export;
+- :mod:`planner.runtime` — the onboard node, the in-process simulation, the observer;
+- :mod:`planner.apps` — the local demo, the preview, pictures, the paper's experiments;
+- :mod:`planner.commands` — the ``parallax`` command line's front ends.
+
+The transports are in the separate package :mod:`links`, which never imports ``planner``.
 """
 
 __version__ = "0.1.0"

@@ -1,1 +1,2 @@
-"""Subcommands of ``parallax``: one module each, each with ``register(subparsers)``."""
+"""Front ends of ``parallax``: one module a subcommand, each with ``configure(parser)`` and
+``run(args)``; :mod:`planner.cli` imports only the one being run."""

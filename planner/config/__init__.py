@@ -3,5 +3,5 @@
 :mod:`planner.config.reader` reads a file safely (regular files only, a size cap, UTF-8)
 and walks a decoded document table by table, so that every error names the dotted path
 of its field. The scenario (:mod:`planner.scenario`), the node configuration and plan
-files (:mod:`planner.plan.document`) are all read with it.
+files (:mod:`planner.plan.read`) are all read with it.
 """
