@@ -108,9 +108,12 @@ def gdop_bound(
     3-D trace(F_i) = 2 c_i, c_i = 1/(σ_i² R_i²), so GDOP ≥ 3 / sqrt(2 Σ c_i) =
     3σR/sqrt(2N) at a common range; for ``azel`` trace(F_i) = (1/ρ_i² + 1/R_i²)/σ_i².
     """
-    info = fisher_information(sensors_enu, target_enu, sigma_rad, model, axis)
-    dim = info.shape[0]
-    return float(dim / np.sqrt(np.trace(info)))
+    return _bound_of(fisher_information(sensors_enu, target_enu, sigma_rad, model, axis))
+
+
+def _bound_of(info: np.ndarray) -> float:
+    """D / sqrt(trace F): the bound of :func:`gdop_bound` from the information F."""
+    return float(info.shape[0] / np.sqrt(np.trace(info)))
 
 
 def gdop_and_bound(
@@ -125,10 +128,8 @@ def gdop_and_bound(
     ids = sorted(positions_by_id)
     sensors = np.array([positions_by_id[i] for i in ids])
     sigma = np.array([sigma_by_id[i] for i in ids])
-    return (
-        network_gdop(sensors, target_enu, sigma, model, axis),
-        gdop_bound(sensors, target_enu, sigma, model, axis),
-    )
+    info = fisher_information(sensors, target_enu, sigma, model, axis)
+    return gdop_from_information(info), _bound_of(info)
 
 
 def unit_gdop(
