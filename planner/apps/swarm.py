@@ -23,7 +23,7 @@ from links.ports import free_loopback_port
 from planner.apps.processes import ChildProcess
 from planner.apps.swarm_result import SwarmResult, persona, summarise
 from planner.core.frames import enu_to_geodetic
-from planner.errors import PlannerError
+from planner.errors import PlannerError, ScenarioError
 from planner.runtime.groundstation import Observer, observer_config
 from planner.scenario import Scenario, load_scenario
 
@@ -73,7 +73,9 @@ def _launch(scenario_path: Path, options: SwarmOptions) -> _Launch:
     scenario = load_scenario(scenario_path)
     for uid in scenario.uav_ids:
         if not 1 <= uid <= MAX_SYSID:
-            raise PlannerError(f"UAV id {uid} cannot be a MAVLink system id (1..{MAX_SYSID})")
+            raise ScenarioError(
+                "uavs", f"UAV id {uid} cannot be a MAVLink system id (1..{MAX_SYSID})"
+            )
     workdir = options.workdir or Path(tempfile.mkdtemp(prefix=f"parallax-{scenario.name}-"))
     (workdir / "logs").mkdir(parents=True, exist_ok=True)
     key_file = None

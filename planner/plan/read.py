@@ -95,6 +95,8 @@ _RUN_KEYS = (
     "reference",
 )
 _CHECK_KEYS = ("safe_separation_m", "baseline_m", "min_separation_m", "paper_optimum")
+_SWARM_KEYS = ("ok", "message", "vehicles", "timings", "traffic", "workdir")
+"""The summary of ``parallax swarm --json`` around its committed plan (not read)."""
 
 
 def _gdop(t: Table, key: str) -> float | None:
@@ -219,6 +221,8 @@ def parse_plan(data: Any, *, allow_uncommitted: bool = False) -> Plan:
     if not isinstance(data, dict):
         raise ScenarioError("(plan)", f"expected a JSON object, got {type(data).__name__}")
     root = Table(data, "")
+    if all(root.has(k) for k in ("vehicles", "timings", "workdir")):
+        root.used.update(_SWARM_KEYS)
     converged = root.get("converged", "bool", None)
     if converged is False and not allow_uncommitted:
         raise ScenarioError(

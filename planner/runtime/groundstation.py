@@ -1,14 +1,16 @@
 """Watching a formation from the ground: an observer on the mission's mesh.
 
 :class:`Observer` joins the Zenoh mesh without taking part (``MeshConfig(observer=True)``:
-it publishes nothing and needs no member id), keeps the newest status of every node and
-renders the consensus as a table. ``parallax swarm`` and ``parallax preview`` use it.
+it publishes nothing and needs no member id), keeps the newest status of every node (and
+when it was heard), a bounded consensus history, and renders the consensus as a summary
+line and rows. ``parallax swarm`` and ``parallax preview`` use it.
 """
 
 from __future__ import annotations
 
-import math
 import time
+from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -16,6 +18,17 @@ from links.mesh.bus import Bus, MeshConfig
 from planner.scenario import Scenario
 
 PHASES_DONE = ("committed", "verified", "stopped")
+HISTORY_ROWS = 100_000
+"""Consensus rows an observer keeps (a row per node and round; older ones are dropped)."""
+TABLE_HEADER = (
+    "UAV",
+    "phase",
+    "round",
+    "local cost [m]",
+    "global cost [m]",
+    "disagreement",
+    "members",
+)
 
 
 def observer_id(scenario: Scenario) -> int:
@@ -34,31 +47,47 @@ def observer_config(scenario: Scenario, key: bytes | None = None) -> MeshConfig:
     )
 
 
+def _history() -> deque[tuple[int, int, Any, Any, Any]]:
+    return deque(maxlen=HISTORY_ROWS)
+
+
 @dataclass
 class Observer:
-    """Newest status of every node, from the status messages on the mesh."""
+    """Newest status of every node, from the status messages on the mesh.
+
+    ``history`` rows are (node, round, local cost, global cost, disagreement), one per
+    node and round; ``seen`` the monotonic time each node was last heard; ``on_status``
+    (if given) is called with every status as it arrives.
+    """
 
     scenario: Scenario
     bus: Bus
     statuses: dict[int, dict[str, Any]] = field(default_factory=dict)
     received: int = 0
-    history: list[tuple[int, int, Any, Any, Any]] = field(default_factory=list)
+    history: deque[tuple[int, int, Any, Any, Any]] = field(default_factory=_history)
+    seen: dict[int, float] = field(default_factory=dict)
+    on_status: Callable[[int, dict[str, Any]], None] | None = None
 
     def poll(self, timeout: float) -> int:
         """Absorb what arrived within ``timeout`` s; return the number of status messages."""
         n = 0
         for env in self.bus.receive(timeout):
             if env.kind == "status":
+                previous = self.statuses.get(env.sender, {}).get("round")
                 s = self.statuses[env.sender] = dict(env.body)
-                self.history.append(
-                    (
-                        env.sender,
-                        s.get("round", -1),
-                        s.get("local_cost"),
-                        s.get("global_cost"),
-                        s.get("disagreement"),
+                self.seen[env.sender] = time.monotonic()
+                if s.get("round", -1) != previous:
+                    self.history.append(
+                        (
+                            env.sender,
+                            s.get("round", -1),
+                            s.get("local_cost"),
+                            s.get("global_cost"),
+                            s.get("disagreement"),
+                        )
                     )
-                )
+                if self.on_status is not None:
+                    self.on_status(env.sender, s)
                 n += 1
         self.received += n
         return n
@@ -76,28 +105,46 @@ class Observer:
         return {s["plan_digest"] for s in self.statuses.values() if s.get("plan_digest")}
 
     def summary_line(self) -> str:
+        """One line: members heard, round, committed and verified, the largest
+        disagreement and the phases; only what is known (no placeholders)."""
         n = len(self.scenario.uav_ids)
-        rounds = [s.get("round", -1) for s in self.statuses.values()]
-        dis = [
-            s["disagreement"] for s in self.statuses.values() if s.get("disagreement") is not None
-        ]
+        parts = [f"heard {len(self.statuses)}/{n}"]
+        rounds = [r for s in self.statuses.values() if (r := s.get("round", -1)) >= 0]
+        if rounds:
+            parts.append(f"round {max(rounds)}")
+        parts.append(f"committed {self.count('committed')}/{n}")
+        parts.append(f"verified {self.count('verified')}/{n}")
+        dis = [d for s in self.statuses.values() if (d := s.get("disagreement")) is not None]
+        if dis:
+            parts.append(f"disagreement {max(dis):.1e}")
         phases = ", ".join(f"{k} {v}" for k, v in sorted(self.phases().items()))
-        return (
-            f"seen {len(self.statuses)}/{n}  round {max(rounds, default=-1)}  "
-            f"committed {self.count('committed')}/{n}  verified {self.count('verified')}/{n}  "
-            f"disagreement {max(dis) if dis else math.nan:.2e}  [{phases}]"
-        )
+        return "  ".join(parts) + (f"  [{phases}]" if phases else "")
 
-    def table(self) -> str:
-        """Per-node view: round, local and global objective, disagreement, members."""
-        lines = [" uav  phase       round  local_cost    global_cost   disagreement  members"]
+    def rows(self) -> list[tuple[str, ...]]:
+        """Per node (sorted by id): the cells of :data:`TABLE_HEADER` ("–" where unknown)."""
+        out = []
         for i in sorted(self.statuses):
             s = self.statuses[i]
-            lines.append(
-                f" {i:>3}  {s.get('phase', '?'):<10}  {s.get('round', -1):>5}  "
-                f"{_num(s.get('local_cost'))}  {_num(s.get('global_cost'))}  "
-                f"{_num(s.get('disagreement'))}  {len(s.get('members') or [])}"
+            rnd = s.get("round", -1)
+            out.append(
+                (
+                    str(i),
+                    str(s.get("phase", "?")),
+                    str(rnd) if isinstance(rnd, int) and rnd >= 0 else "–",
+                    _num(s.get("local_cost")),
+                    _num(s.get("global_cost")),
+                    _num(s.get("disagreement"), "{:.2e}"),
+                    str(len(s.get("members") or [])),
+                )
             )
+        return out
+
+    def table(self) -> str:
+        """:meth:`rows` as fixed-width text."""
+        widths = (4, 10, 6, 15, 16, 13, 8)
+        lines = ["  ".join(h.rjust(w) for h, w in zip(TABLE_HEADER, widths, strict=True))]
+        for row in self.rows():
+            lines.append("  ".join(c.rjust(w) for c, w in zip(row, widths, strict=True)))
         return "\n".join(lines)
 
     def wait_until(
@@ -117,5 +164,5 @@ class Observer:
                 return False
 
 
-def _num(v: Any) -> str:
-    return f"{v:>12.6g}" if isinstance(v, int | float) else f"{'-':>12}"
+def _num(v: Any, form: str = "{:.6g}") -> str:
+    return form.format(v) if isinstance(v, int | float) and not isinstance(v, bool) else "–"
