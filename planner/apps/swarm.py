@@ -15,22 +15,49 @@ import re
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 from links.ports import free_loopback_port
 from planner.apps.processes import ChildProcess
 from planner.apps.swarm_result import SwarmResult, persona, summarise
 from planner.core.frames import enu_to_geodetic
 from planner.errors import PlannerError, ScenarioError
-from planner.runtime.groundstation import Observer, observer_config
+from planner.runtime.groundstation import TABLE_HEADER, Observer, observer_config
 from planner.scenario import Scenario, load_scenario
 
 __all__ = ["ChildProcess", "SwarmOptions", "SwarmResult", "describe", "run_swarm"]
 
 _LISTENING = re.compile(r"listening on (\S+) \(connect with (\S+)\)")
 MAX_SYSID = 255
+
+
+class Report(Protocol):
+    """Where the demo reports: a status that changes (``show``) and lines that stay
+    (``note``); :class:`planner.apps.terminal.LiveStatus` is one."""
+
+    def show(
+        self, headline: str, rows: Sequence[Sequence[str]] = (), header: Sequence[str] = ()
+    ) -> None: ...
+
+    def note(self, line: str) -> None: ...
+
+
+class _Lines:
+    """A :class:`Report` that hands every status and note to ``show`` as a line."""
+
+    def __init__(self, show: Callable[[str], None]) -> None:
+        self._show = show
+
+    def show(
+        self, headline: str, rows: Sequence[Sequence[str]] = (), header: Sequence[str] = ()
+    ) -> None:
+        self._show(headline)
+
+    def note(self, line: str) -> None:
+        self._show(line)
 
 
 @dataclass
@@ -91,9 +118,17 @@ def _launch(scenario_path: Path, options: SwarmOptions) -> _Launch:
 
 
 def run_swarm(
-    scenario_path: Path, options: SwarmOptions, *, show: Callable[[str], None] = print
+    scenario_path: Path,
+    options: SwarmOptions,
+    *,
+    show: Callable[[str], None] = print,
+    report: Report | None = None,
 ) -> SwarmResult:
-    """Run the demo; see the module docstring. Never leaves a child process behind."""
+    """Run the demo; see the module docstring. Never leaves a child process behind.
+
+    Progress goes to ``report`` (start-up phases with counts, then the consensus), or
+    as lines to ``show`` when no report is given."""
+    out: Report = report if report is not None else _Lines(show)
     run = _launch(scenario_path, options)
     scenario = run.scenario
     mocks: dict[int, ChildProcess] = {}
@@ -101,11 +136,10 @@ def run_swarm(
     observer_bus = None
     t_start = time.monotonic()
     try:
-        show(f"starting {len(scenario.uav_ids)} mock vehicles")
-        urls = _start_mocks(run, mocks)
+        urls = _start_mocks(run, mocks, out)
         ports = {uid: free_loopback_port() for uid in scenario.uav_ids}
         seed_ep = f"tcp/127.0.0.1:{ports[min(scenario.uav_ids)]}"
-        show(f"starting {len(scenario.uav_ids)} planner nodes (Zenoh seed {seed_ep})")
+        out.note(f"starting {len(scenario.uav_ids)} planner nodes (Zenoh seed {seed_ep})")
         _start_nodes(run, urls, ports, nodes)
         from links.mesh.zenoh_bus import ZenohBus, zenoh_config
 
@@ -114,9 +148,9 @@ def run_swarm(
         endpoints = [f"tcp/127.0.0.1:{ports[uid]}" for uid in scenario.uav_ids]
         observer_bus = ZenohBus(observer_config(scenario, run.key), zenoh_config(connect=endpoints))
         obs = Observer(scenario, observer_bus)
-        finished = _watch(scenario, obs, nodes, options, show)
+        finished = _watch(scenario, obs, nodes, options, out)
         statuses = dict(obs.statuses)
-        _linger(obs, options, seed_ep, show)
+        _linger(obs, options, seed_ep, out)
     finally:
         if observer_bus is not None:
             observer_bus.close()
@@ -129,20 +163,24 @@ def run_swarm(
     )
 
 
-def _linger(obs: Observer, options: SwarmOptions, seed_ep: str, show: Callable[[str], None]):
+def _linger(obs: Observer, options: SwarmOptions, seed_ep: str, out: Report) -> None:
     """Keep watching for ``options.linger_s`` s (for a preview); Ctrl-C ends it."""
     if options.linger_s <= 0:
         return
-    show(f"formation stays up for {options.linger_s:g} s (Zenoh seed {seed_ep}); Ctrl-C ends it")
+    out.note(
+        f"formation stays up for {options.linger_s:g} s (Zenoh seed {seed_ep}); Ctrl-C ends it"
+    )
     with contextlib.suppress(KeyboardInterrupt):
         end = time.monotonic() + options.linger_s
         while time.monotonic() < end:
             obs.poll(0.5)
 
 
-def _start_mocks(run: _Launch, mocks: dict[int, ChildProcess]) -> dict[int, str]:
+def _start_mocks(run: _Launch, mocks: dict[int, ChildProcess], out: Report) -> dict[int, str]:
     """A mock vehicle per UAV at its start position; returns each one's MAVLink URL."""
     scenario = run.scenario
+    n = len(scenario.uavs)
+    out.show(f"starting {n} mock vehicles… 0/{n}")
     for u in scenario.uavs:
         lat, lon, _ = enu_to_geodetic(u.initial_enu_m, scenario.origin)
         home = f"{float(lat):.7f},{float(lon):.7f},{scenario.origin.alt_m:.2f}"
@@ -165,6 +203,8 @@ def _start_mocks(run: _Launch, mocks: dict[int, ChildProcess]) -> dict[int, str]
         if m is None:
             raise PlannerError(f"mock vehicle {uid} did not start (see {proc.log_path})")
         urls[uid] = m.group(2)
+        out.show(f"starting {n} mock vehicles… {len(urls)}/{n}")
+    out.note(f"started {n} mock vehicles")
     return urls
 
 
@@ -219,7 +259,7 @@ def _watch(
     obs: Observer,
     nodes: dict[int, ChildProcess],
     options: SwarmOptions,
-    show: Callable[[str], None],
+    out: Report,
 ) -> bool:
     ids = set(scenario.uav_ids)
     killed: set[int] = set()
@@ -251,10 +291,21 @@ def _watch(
             ):
                 nodes[uid].kill()
                 killed.add(uid)
-                show(f"killed node {uid} (PID {nodes[uid].pid}) as asked")
-        show(o.summary_line())
+                out.note(f"killed node {uid} (PID {nodes[uid].pid}) as asked")
+        if joined_at is None:
+            joined = sum(1 for s in o.statuses.values() if s.get("joined_mono_s") is not None)
+            out.show(
+                f"planner nodes starting… heard {len(o.statuses)}/{len(ids)}, "
+                f"all members joined on {joined}/{len(ids)}",
+                o.rows(),
+                TABLE_HEADER,
+            )
+        else:
+            out.show(o.summary_line(), o.rows(), TABLE_HEADER)
 
-    return obs.wait_until(done, options.timeout_s, every=1.0, show=tick)
+    finished = obs.wait_until(done, options.timeout_s, every=0.5, show=tick)
+    tick(obs)
+    return finished
 
 
 def describe(result: SwarmResult) -> str:

@@ -175,8 +175,8 @@ class RoundEta:
         left = (math.log10(self.tolerance) - ys[-1]) / slope + self.patience
         return int(min(cap, max(0.0, left)))
 
-    def seconds_left(self, t: int, disagreement: float, committed: int) -> float | None:
-        rounds = self.rounds_left(t, disagreement, committed)
+    def seconds_for(self, t: int, rounds: int) -> float | None:
+        """Seconds that ``rounds`` more rounds take at the pace of rounds 0..``t``."""
         elapsed = self.clock() - self.start
         if t <= 0 or elapsed <= 0:
             return None

@@ -56,15 +56,43 @@ def configure(p: argparse.ArgumentParser) -> None:
         metavar="URL",
         help="udpin:HOST:PORT or tcpin:HOST:PORT (or udpout:HOST:PORT to send to a listening GCS)",
     )
-    p.add_argument("--sysid", type=int, default=1, metavar="N")
-    p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="px4")
-    p.add_argument("--home", type=_home, default=(47.397742, 8.545594, 488.0), metavar="L,L,A")
-    p.add_argument("--lose-requests", type=_probability, default=0.0, metavar="P")
-    p.add_argument("--lose-items", type=_probability, default=0.0, metavar="P")
+    p.add_argument("--sysid", type=int, default=1, metavar="N", help="MAVLink system id")
+    p.add_argument(
+        "--autopilot", choices=("ardupilot", "px4"), default="px4", help="which one to imitate"
+    )
+    p.add_argument(
+        "--home",
+        type=_home,
+        default=(47.397742, 8.545594, 488.0),
+        metavar="LAT,LON,ALT",
+        help="home and start position: degrees, metres AMSL (default: 47.397742,8.545594,488)",
+    )
+    p.add_argument(
+        "--lose-requests",
+        type=_probability,
+        default=0.0,
+        metavar="P",
+        help="fault: lose each item request (sent in an upload, received in a read-back) "
+        "with probability P",
+    )
+    p.add_argument(
+        "--lose-items",
+        type=_probability,
+        default=0.0,
+        metavar="P",
+        help="fault: lose each mission item (received in an upload, sent in a read-back) "
+        "with probability P",
+    )
     p.add_argument("--nack", type=_nack, metavar="RESULT", help="e.g. MAV_MISSION_NO_SPACE")
-    p.add_argument("--delay", type=float, default=0.0, metavar="S")
+    p.add_argument(
+        "--delay",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="fault: delay every mission-protocol reply by S seconds",
+    )
     p.add_argument("--no-answer", action="store_true", help="ignore the mission protocol")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the injected faults")
     p.add_argument("--speed", type=float, default=12.0, metavar="M/S", help="horizontal speed")
     p.set_defaults(func=run)
 

@@ -31,9 +31,15 @@ KEY_ENV = "PARALLAX_MISSION_KEY"
 
 def configure(p: argparse.ArgumentParser) -> None:
     p.description = __doc__
-    p.add_argument("--config", type=Path, metavar="NODE.toml", help="node configuration file")
-    p.add_argument("--scenario", type=Path, metavar="FILE", help="scenario TOML")
-    p.add_argument("--id", type=int, metavar="N", help="this UAV's id")
+    p.add_argument(
+        "--config",
+        type=Path,
+        metavar="NODE.toml",
+        help="node configuration file (flat TOML, the keys of these options); options given "
+        "on the command line win",
+    )
+    p.add_argument("--scenario", type=Path, metavar="FILE", help="scenario TOML (required)")
+    p.add_argument("--id", type=int, metavar="N", help="this UAV's id in the scenario (required)")
     p.add_argument(
         "--listen",
         action="append",
@@ -46,14 +52,28 @@ def configure(p: argparse.ArgumentParser) -> None:
         metavar="EP",
         help="Zenoh endpoint of another member; repeatable",
     )
-    p.add_argument("--vehicle", metavar="URL", help="MAVLink URL of the autopilot")
-    p.add_argument("--backend", choices=("pymavlink", "mavsdk"))
-    p.add_argument("--altitude-frame", choices=("relative", "amsl"))
+    p.add_argument(
+        "--vehicle",
+        metavar="URL",
+        help="MAVLink URL of the autopilot, e.g. udpin:127.0.0.1:14540 (default: none, plan "
+        "without uploading)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=("pymavlink", "mavsdk"),
+        help=f"MAVLink library (default: {NodeOptions.backend})",
+    )
+    p.add_argument(
+        "--altitude-frame",
+        choices=("relative", "amsl"),
+        help=f"mission altitudes relative to home or AMSL (default: {NodeOptions.altitude_frame})",
+    )
     p.add_argument(
         "--position",
         dest="position_source",
         choices=("scenario", "vehicle"),
-        help="plan from the scenario's positions or the vehicle's",
+        help="plan from the scenario's positions or the vehicle's "
+        f"(default: {NodeOptions.position_source})",
     )
     p.add_argument(
         "--key-file",
@@ -61,24 +81,80 @@ def configure(p: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help=f"mission key as hex (≥ 32 digits); or set ${KEY_ENV}",
     )
-    p.add_argument("--state-dir", type=Path, metavar="DIR")
-    p.add_argument("--objective", choices=("paper", "crlb"))
-    p.add_argument("--link-loss", type=float, metavar="P")
-    p.add_argument("--seed", type=int)
-    p.add_argument("--join-timeout", dest="join_timeout_s", type=float, metavar="S")
-    p.add_argument("--round-timeout", dest="round_timeout_s", type=float, metavar="S")
-    p.add_argument("--peer-timeout", dest="peer_timeout_s", type=float, metavar="S")
+    p.add_argument(
+        "--state-dir",
+        type=Path,
+        metavar="DIR",
+        help=f"where the committed plan is stored (default: {NodeOptions.state_dir}/)",
+    )
+    p.add_argument(
+        "--objective",
+        choices=("paper", "crlb"),
+        help="override the scenario's [objective].name (default: the scenario's)",
+    )
+    p.add_argument(
+        "--link-loss",
+        type=float,
+        metavar="P",
+        help="simulated drop probability per link (default: the scenario's [comm])",
+    )
+    p.add_argument("--seed", type=int, help="seed of the simulated drops (default: the scenario's)")
+    p.add_argument(
+        "--join-timeout",
+        dest="join_timeout_s",
+        type=float,
+        metavar="S",
+        help=f"wait this long for the vehicle and the other members (default: "
+        f"{NodeOptions.join_timeout_s:g} s)",
+    )
+    p.add_argument(
+        "--round-timeout",
+        dest="round_timeout_s",
+        type=float,
+        metavar="S",
+        help=f"wait this long for a round's messages (default: {NodeOptions.round_timeout_s:g} s)",
+    )
+    p.add_argument(
+        "--peer-timeout",
+        dest="peer_timeout_s",
+        type=float,
+        metavar="S",
+        help=f"a member silent this long is lost and the rest re-plan (default: "
+        f"{NodeOptions.peer_timeout_s:g} s)",
+    )
     p.add_argument(
         "--round-period",
         dest="round_period_s",
         type=float,
         metavar="S",
-        help="least wall time per round (pacing); 0: as fast as messages arrive",
+        help="least wall time per round (pacing); 0: as fast as messages arrive "
+        f"(default: {NodeOptions.round_period_s:g})",
     )
-    p.add_argument("--max-rounds", type=int, metavar="N")
-    p.add_argument("--zenoh-config", dest="zenoh_config_file", type=Path, metavar="JSON5")
-    p.add_argument("--allow-non-loopback", action="store_true", default=None)
-    p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    p.add_argument(
+        "--max-rounds",
+        type=int,
+        metavar="N",
+        help="round limit per epoch (default: the scenario's [dsspa].max_rounds)",
+    )
+    p.add_argument(
+        "--zenoh-config",
+        dest="zenoh_config_file",
+        type=Path,
+        metavar="JSON5",
+        help="a Zenoh configuration file for the field (default: none; loopback endpoints)",
+    )
+    p.add_argument(
+        "--allow-non-loopback",
+        action="store_true",
+        default=None,
+        help="accept Zenoh endpoints that are not loopback (default: refused)",
+    )
+    p.add_argument(
+        "--log-level",
+        default="INFO",
+        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+        help="log messages from this level on stderr",
+    )
     p.set_defaults(func=run)
 
 

@@ -15,12 +15,14 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from planner.apps.terminal import LiveStatus, RoundEta, eta_text
 from planner.core import formation as fm
-from planner.errors import PlannerError
+from planner.errors import PlannerError, ScenarioError
 from planner.plan.document import Plan, Reference, RunReport, build_plan
 from planner.runtime.simulate import Run, run_scenario
 from planner.scenario import OBJECTIVES, PAPER_FORMS, Scenario, load_scenario
@@ -62,14 +64,22 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.set_defaults(func=run)
 
 
-def _failures(specs: list[str]) -> list[tuple[int, int]]:
+def _failures(specs: list[str], scenario: Scenario) -> list[tuple[int, int]]:
+    """``--fail UAV:ROUND`` options, each UAV one of the scenario's, each round ≥ 0."""
     out = []
     for spec in specs:
         try:
-            uav, rnd = spec.split(":")
-            out.append((int(uav), int(rnd)))
+            uav, rnd = (int(v) for v in spec.split(":"))
         except ValueError:
-            raise PlannerError(f"--fail {spec!r}: expected UAV:ROUND, e.g. 5:40") from None
+            raise ScenarioError("--fail", f"{spec!r}: expected UAV:ROUND, e.g. 5:40") from None
+        if uav not in scenario.uav_ids:
+            ids = ", ".join(str(i) for i in scenario.uav_ids)
+            raise ScenarioError(
+                "--fail", f"{spec!r}: UAV {uav} is not in the scenario (ids: {ids})"
+            )
+        if rnd < 0:
+            raise ScenarioError("--fail", f"{spec!r}: the round must be ≥ 0")
+        out.append((uav, rnd))
     return out
 
 
@@ -178,25 +188,40 @@ def summary(
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     if args.link_loss is not None and not 0.0 <= args.link_loss < 1.0:
-        raise PlannerError(f"--link-loss must be in [0, 1), got {args.link_loss}")
-    failures = _failures(args.fail)
-    seed = scenario.dsspa.seed if args.seed is None else args.seed
-    loss = (
-        args.link_loss
-        if args.link_loss is not None
-        else (scenario.comm.drop_probability if scenario.comm else 0.0)
-    )
+        raise ScenarioError("--link-loss", f"must be in [0, 1), got {args.link_loss}")
+    if args.max_rounds is not None and args.max_rounds < 1:
+        raise ScenarioError("--max-rounds", f"must be ≥ 1, got {args.max_rounds}")
+    failures = _failures(args.fail, scenario)
+    status = None if args.quiet else LiveStatus(sys.stderr)
+    max_rounds = args.max_rounds or scenario.dsspa.max_rounds
+    eta = RoundEta(max_rounds, scenario.dsspa.tolerance, scenario.dsspa.patience)
 
     def progress(t: int, n_conv: int, n_comm: int, dis: float) -> None:
-        print(
-            f"round {t:>5}: {n_conv:>4}/{len(scenario.uavs)} converged, {n_comm:>4} committed, "
-            f"disagreement {dis:.3e}",
-            file=sys.stderr,
-            flush=True,
+        assert status is not None
+        left = eta.rounds_left(t, dis, n_comm)
+        status.show(
+            f"round {t}/{max_rounds}: {n_conv}/{len(scenario.uavs)} converged, "
+            f"{n_comm} committed, disagreement {dis:.2e}; {eta_text(eta.seconds_for(t, left))}",
+            fraction=(t + 1) / (t + 1 + left),
         )
 
     t0 = time.perf_counter()
-    result = run_scenario(
+    try:
+        result = _run(args, scenario, failures, None if status is None else progress)
+    finally:
+        if status is not None:
+            status.close()
+    wall = time.perf_counter() - t0
+    return _finish(args, scenario, result, wall)
+
+
+def _run(
+    args: argparse.Namespace,
+    scenario: Scenario,
+    failures: list[tuple[int, int]],
+    progress: Callable[[int, int, int, float], None] | None,
+) -> Run:
+    return run_scenario(
         scenario,
         objective=args.objective,
         form=args.form,
@@ -207,9 +232,17 @@ def run(args: argparse.Namespace) -> int:
         max_rounds=args.max_rounds,
         failures=failures,
         record=False,
-        progress=None if args.quiet else progress,
+        progress=progress,
     )
-    wall = time.perf_counter() - t0
+
+
+def _finish(args: argparse.Namespace, scenario: Scenario, result: Run, wall: float) -> int:
+    seed = scenario.dsspa.seed if args.seed is None else args.seed
+    loss = (
+        args.link_loss
+        if args.link_loss is not None
+        else (scenario.comm.drop_probability if scenario.comm else 0.0)
+    )
     plan = plan_report(
         scenario, result, link_loss=loss, seed=seed, wall_s=wall, reference=args.reference
     )

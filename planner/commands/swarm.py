@@ -27,14 +27,45 @@ def _kill(text: str) -> tuple[int, float]:
 def configure(p: argparse.ArgumentParser) -> None:
     p.description = __doc__
     p.add_argument("scenario", type=Path, help="scenario TOML")
-    p.add_argument("--objective", choices=("paper", "crlb"))
-    p.add_argument("--link-loss", type=float, metavar="P", help="drop probability per link")
-    p.add_argument("--seed", type=int)
+    p.add_argument(
+        "--objective",
+        choices=("paper", "crlb"),
+        help="override the scenario's [objective].name (default: the scenario's)",
+    )
+    p.add_argument(
+        "--link-loss",
+        type=float,
+        metavar="P",
+        help="simulated drop probability per link (default: the scenario's [comm])",
+    )
+    p.add_argument("--seed", type=int, help="seed of the simulated drops (default: the scenario's)")
     p.add_argument("--key", action="store_true", help="sign messages with a fresh mission key")
-    p.add_argument("--backend", choices=("pymavlink", "mavsdk"), default="pymavlink")
-    p.add_argument("--autopilot", choices=("mixed", "ardupilot", "px4"), default="mixed")
-    p.add_argument("--timeout", type=float, default=180.0, metavar="S")
-    p.add_argument("--round-timeout", type=float, default=2.0, metavar="S")
+    p.add_argument(
+        "--backend",
+        choices=("pymavlink", "mavsdk"),
+        default="pymavlink",
+        help="MAVLink library of the nodes",
+    )
+    p.add_argument(
+        "--autopilot",
+        choices=("mixed", "ardupilot", "px4"),
+        default="mixed",
+        help="mock vehicles' persona; mixed: ArduPilot for odd ids, PX4 for even",
+    )
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=180.0,
+        metavar="S",
+        help="give up when not every mission is verified within S seconds",
+    )
+    p.add_argument(
+        "--round-timeout",
+        type=float,
+        default=2.0,
+        metavar="S",
+        help="each node waits this long for a round's messages",
+    )
     p.add_argument(
         "--kill",
         type=_kill,
@@ -56,7 +87,12 @@ def configure(p: argparse.ArgumentParser) -> None:
         default="scenario",
         help="plan from the scenario's start positions or the vehicles' own",
     )
-    p.add_argument("--workdir", type=Path, metavar="DIR", help="logs and stored plans here")
+    p.add_argument(
+        "--workdir",
+        type=Path,
+        metavar="DIR",
+        help="logs and stored plans here (default: a new temporary folder, printed)",
+    )
     p.add_argument("--json", type=Path, metavar="FILE", help="write the summary as JSON")
     p.set_defaults(func=run)
 
@@ -76,7 +112,10 @@ def run(args: argparse.Namespace) -> int:
         linger_s=args.linger,
         position_source=args.position,
     )
-    result = run_swarm(args.scenario, options, show=lambda line: print(line, file=sys.stderr))
+    from planner.apps.terminal import LiveStatus
+
+    with LiveStatus(sys.stderr) as status:
+        result = run_swarm(args.scenario, options, report=status)
     print(describe(result))
     if args.json:
         args.json.write_text(json.dumps(result.to_json(), indent=2) + "\n", encoding="utf-8")

@@ -35,8 +35,13 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vehicle", required=True, metavar="URL", help="e.g. udpout:127.0.0.1:14550")
     p.add_argument("--plan", required=True, type=Path, metavar="PLAN.json", help="plan JSON")
     p.add_argument("--id", required=True, type=int, metavar="N", help="UAV id in the plan")
-    p.add_argument("--backend", choices=BACKENDS, default="pymavlink")
-    p.add_argument("--altitude-frame", choices=tuple(ALTITUDE_FRAMES), default="relative")
+    p.add_argument("--backend", choices=BACKENDS, default="pymavlink", help="MAVLink library")
+    p.add_argument(
+        "--altitude-frame",
+        choices=tuple(ALTITUDE_FRAMES),
+        default="relative",
+        help="mission altitudes relative to home or AMSL",
+    )
     p.add_argument(
         "--timeout",
         type=_positive,
@@ -51,13 +56,31 @@ def configure(p: argparse.ArgumentParser) -> None:
         default="auto",
         help="first item NAV_TAKEOFF (yes), NAV_WAYPOINT (no), or by height above home",
     )
-    p.add_argument("--loiter-radius", type=float, default=0.0, metavar="M")
+    p.add_argument(
+        "--loiter-radius",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="radius of the final loiter (0: the autopilot's own)",
+    )
     p.add_argument("--qgc", type=Path, metavar="FILE", help="also write a QGroundControl .plan")
     p.add_argument("--start", action="store_true", help="arm and start the mission afterwards")
     g = p.add_argument_group("mission protocol timing (pymavlink backend)")
-    g.add_argument("--count-timeout", type=_positive, default=1.5, metavar="S")
-    g.add_argument("--item-timeout", type=_positive, default=0.25, metavar="S")
-    g.add_argument("--retries", type=int, default=5, metavar="N")
+    g.add_argument(
+        "--count-timeout",
+        type=_positive,
+        default=1.5,
+        metavar="S",
+        help="wait for the first request after MISSION_COUNT",
+    )
+    g.add_argument(
+        "--item-timeout",
+        type=_positive,
+        default=0.25,
+        metavar="S",
+        help="wait for each next request",
+    )
+    g.add_argument("--retries", type=int, default=5, metavar="N", help="resends before giving up")
     p.set_defaults(func=run)
 
 
