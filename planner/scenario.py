@@ -120,6 +120,13 @@ class Scenario:
 
 # --- parsing ----------------------------------------------------------------------------------
 
+MAX_EXTENT_M = 1.0e6
+"""Largest distance or coordinate a scenario may give (1000 km from the origin): the
+flat ENU model and the bearing geometry mean nothing beyond it, and squared distances
+of larger numbers overflow."""
+MAX_SIGMA_RAD = 1.0
+"""Largest bearing error a scenario may give (about 57°)."""
+
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file."""
@@ -176,7 +183,7 @@ def _mission(mission: Table, name: str) -> tuple[str, str, GeodeticOrigin]:
     origin = GeodeticOrigin(
         origin_t.get("lat_deg", "float", min=-90.0, max=90.0),
         origin_t.get("lon_deg", "float", min=-180.0, max=180.0),
-        origin_t.get("alt_m", "float"),
+        origin_t.get("alt_m", "float", min=-MAX_EXTENT_M, max=MAX_EXTENT_M),
     )
     origin_t.done()
     mission.done()
@@ -210,8 +217,8 @@ def _layer_axis(form: Table) -> str | tuple[float, float, float]:
 
 def _formation(form: Table, origin: GeodeticOrigin, target: np.ndarray) -> _FormationFields:
     layer_axis = _layer_axis(form)
-    safe_sep = form.get("safe_separation_m", "float", positive=True)
-    baseline = form.get("baseline_m", "float", positive=True)
+    safe_sep = form.get("safe_separation_m", "float", positive=True, max=MAX_EXTENT_M)
+    baseline = form.get("baseline_m", "float", positive=True, max=MAX_EXTENT_M)
     if baseline >= safe_sep:
         raise ScenarioError(
             form.sub("baseline_m"),
@@ -229,10 +236,10 @@ def _formation(form: Table, origin: GeodeticOrigin, target: np.ndarray) -> _Form
         safe_separation_m=safe_sep,
         baseline_m=baseline,
         min_separation_m=min_sep,
-        rho_hi_m=form.get("rho_hi_m", "float", positive=True),
-        standoff_m=form.get("standoff_m", "float", 0.0, nonneg=True),
+        rho_hi_m=form.get("rho_hi_m", "float", positive=True, max=MAX_EXTENT_M),
+        standoff_m=form.get("standoff_m", "float", 0.0, nonneg=True, max=MAX_EXTENT_M),
         error_model=form.get("error_model", "str", "isotropic", choices=ERROR_MODELS),
-        default_sigma=form.get("sigma_rad", "float", None, positive=True),
+        default_sigma=form.get("sigma_rad", "float", None, positive=True, max=MAX_SIGMA_RAD),
     )
     layers = tuple(_layer(lt, layer_axis, origin, target) for lt in form.tables("layers"))
     if not layers:
@@ -256,9 +263,10 @@ def _layer(
     if lt.has("altitude_m"):
         if layer_axis != "up":
             raise ScenarioError(lt.sub("altitude_m"), 'altitude layers need layer_axis = "up"')
-        offset = lt.get("altitude_m", "float") - origin.alt_m - float(target[2])
+        altitude = lt.get("altitude_m", "float", min=-MAX_EXTENT_M, max=MAX_EXTENT_M)
+        offset = altitude - origin.alt_m - float(target[2])
     else:
-        offset = lt.get("offset_m", "float")
+        offset = lt.get("offset_m", "float", min=-MAX_EXTENT_M, max=MAX_EXTENT_M)
     ids = lt.get("uav_ids", "ints", None)
     count = lt.get("count", "int", None, min=1)
     if ids is None and count is None:
@@ -282,9 +290,11 @@ def _uavs(root: Table, form: _FormationFields, origin: GeodeticOrigin) -> tuple[
         seen[uid] = ut.sub("id")
         pos = _position(ut, origin)
         if form.default_sigma is None:
-            sigma = ut.get("sigma_rad", "float", positive=True)
+            sigma = ut.get("sigma_rad", "float", positive=True, max=MAX_SIGMA_RAD)
         else:
-            sigma = ut.get("sigma_rad", "float", form.default_sigma, positive=True)
+            sigma = ut.get(
+                "sigma_rad", "float", form.default_sigma, positive=True, max=MAX_SIGMA_RAD
+            )
         layer_idx = ut.get("layer", "int", None, min=0)
         if layer_idx is not None and layer_idx >= n_layers:
             raise ScenarioError(ut.sub("layer"), f"is {layer_idx} but there are {n_layers} layers")
@@ -325,13 +335,23 @@ def _position(t: Table, origin: GeodeticOrigin) -> np.ndarray:
     if t.has("enu_m") and geo:
         raise ScenarioError(t.path, "give either enu_m or lat_deg/lon_deg/alt_m, not both")
     if t.has("enu_m"):
-        return t.get("enu_m", "vec3")
+        return _near(t.get("enu_m", "vec3"), t.sub("enu_m"))
     if not geo:
         raise ScenarioError(t.sub("enu_m"), "is required (or lat_deg, lon_deg and alt_m)")
-    lat = t.get("lat_deg", "float", max=90.0)
-    lon = t.get("lon_deg", "float", max=180.0)
-    alt = t.get("alt_m", "float")
-    return geodetic_to_enu(lat, lon, alt, origin)
+    lat = t.get("lat_deg", "float", min=-90.0, max=90.0)
+    lon = t.get("lon_deg", "float", min=-180.0, max=180.0)
+    alt = t.get("alt_m", "float", min=-MAX_EXTENT_M, max=MAX_EXTENT_M)
+    return _near(geodetic_to_enu(lat, lon, alt, origin), t.sub("lat_deg"))
+
+
+def _near(enu: np.ndarray, path: str) -> np.ndarray:
+    """``enu`` if within :data:`MAX_EXTENT_M` of the origin."""
+    dist = float(np.max(np.abs(enu)))
+    if not dist <= MAX_EXTENT_M:
+        raise ScenarioError(
+            path, f"is {dist:.3g} m from the origin; positions must be within {MAX_EXTENT_M:.0f} m"
+        )
+    return enu
 
 
 def _objective(t: Table | None) -> ObjectiveSpec:

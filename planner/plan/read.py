@@ -29,6 +29,7 @@ from planner.plan.document import (
     Reference,
     RunReport,
 )
+from planner.scenario import MAX_EXTENT_M, MAX_SIGMA_RAD
 
 
 def _origin(t: Table) -> GeodeticOrigin:
@@ -48,8 +49,8 @@ def _uav(t: Table, origin: GeodeticOrigin) -> PlanUav:
     enu = tuple(float(v) for v in t.get("enu_m", "vec3"))
     lat = t.get("lat_deg", "float", min=-90.0, max=90.0)
     lon = t.get("lon_deg", "float", min=-180.0, max=180.0)
-    alt = t.get("alt_m", "float")
-    sigma = t.get("sigma_rad", "float", positive=True)
+    alt = t.get("alt_m", "float", min=-MAX_EXTENT_M, max=MAX_EXTENT_M)
+    sigma = t.get("sigma_rad", "float", positive=True, max=MAX_SIGMA_RAD)
     t.done()
     e, n, u = pymap3d.geodetic2enu(lat, lon, alt, origin.lat_deg, origin.lon_deg, origin.alt_m)
     off = math.dist((float(e), float(n), float(u)), enu)
