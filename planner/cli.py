@@ -87,7 +87,10 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
         if (
             "%(default)" in text
             or "default" in text
-            or default in (None, False, [], argparse.SUPPRESS)
+            or default is None
+            or default is False
+            or default == []
+            or default == argparse.SUPPRESS
             or action.option_strings == []
             or isinstance(action, argparse._HelpAction | argparse._VersionAction)
         ):

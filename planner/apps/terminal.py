@@ -48,7 +48,7 @@ class LiveStatus:
             from rich.console import Console
             from rich.live import Live
 
-            self._console = Console(file=self.stream, highlight=False)
+            self._console = Console(file=self.stream, highlight=False, force_terminal=True)
             self._live = Live(console=self._console, refresh_per_second=4, transient=False)
             self._live.start()
 

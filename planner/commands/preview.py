@@ -122,6 +122,7 @@ def run(args: argparse.Namespace) -> int:
         timeout_s=args.timeout,
         out=args.out,
         web=web,
+        show=print if web is None else _stderr,
     )
 
 

@@ -140,9 +140,11 @@ class PreviewServer:
 
     async def start(self, host: str, port: int) -> str:
         """Bind and serve; returns the page's URL (the bound port when ``port`` is 0)."""
-        self._runner = web.AppRunner(self.app, access_log=None, handle_signals=False)
+        self._runner = web.AppRunner(
+            self.app, access_log=None, handle_signals=False, shutdown_timeout=1.0
+        )
         await self._runner.setup()
-        site = web.TCPSite(self._runner, host, port, shutdown_timeout=1.0)
+        site = web.TCPSite(self._runner, host, port)
         await site.start()
         server = site._server  # the bound socket's real port (port 0 picks one)
         sockets = getattr(server, "sockets", None) or []

@@ -36,7 +36,8 @@ const Charts = {
     const opts = {
       width: Math.max(box.clientWidth - 8, 240), height: 210, series,
       scales: { x: { time: false }, y: log ? { distr: 3 } : {} },
-      axes: [{ label: "DSSPA round" }, { label: title, size: 64 }],
+      axes: [{ label: "DSSPA round" }, { label: title, size: 64,
+        values: (u, vals) => vals.map(v => (v === null ? "" : log ? v.toExponential(0) : v.toLocaleString("en")) ) }],
       legend: { live: true },
       cursor: { drag: { x: true, y: false } },
     };
