@@ -89,7 +89,7 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
             or "default" in text
             or default is None
             or default is False
-            or default == []
+            or (isinstance(default, list) and not default)
             or default == argparse.SUPPRESS
             or action.option_strings == []
             or isinstance(action, argparse._HelpAction | argparse._VersionAction)

@@ -157,12 +157,10 @@ def plot_formation_top(
     paths = geo.transit_paths(plan, _starts(plan, scenario))
     min_sep = scenario.min_separation_m if scenario is not None else None
     fig, ax = plt.subplots(figsize=(7.0, 7.0))
-    _draw_top(ax, plan, {}, min_sep)
     reach = float(np.abs(_in_plane(plan, geo.slots_enu(plan))).max())
     far = [p for p in paths.values() if np.abs(_in_plane(plan, p)).max() > 3 * reach]
-    if paths and not far:
-        _draw_top(ax, plan, paths, min_sep)
-    elif far:
+    _draw_top(ax, plan, {} if far else paths, min_sep)
+    if far:
         inset = ax.inset_axes((0.64, 0.64, 0.35, 0.35))
         _draw_top(inset, plan, paths, None)
         inset.set_title("whole picture: starts and transit paths", fontsize=6)

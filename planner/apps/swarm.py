@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import os
 import re
+import socket
 import sys
 import tempfile
 import time
@@ -146,6 +147,8 @@ def run_swarm(
         # every node's endpoint: the ground station joins through whichever is up first
         # (Zenoh retries an endpoint that is not listening yet with a growing back-off)
         endpoints = [f"tcp/127.0.0.1:{ports[uid]}" for uid in scenario.uav_ids]
+        # join once the seed listens, so that Zenoh's back-off does not hide the start
+        _wait_listening(ports[min(scenario.uav_ids)], nodes, out, min(60.0, options.timeout_s))
         observer_bus = ZenohBus(observer_config(scenario, run.key), zenoh_config(connect=endpoints))
         obs = Observer(scenario, observer_bus)
         finished = _watch(scenario, obs, nodes, options, out)
@@ -174,6 +177,23 @@ def _linger(obs: Observer, options: SwarmOptions, seed_ep: str, out: Report) -> 
         end = time.monotonic() + options.linger_s
         while time.monotonic() < end:
             obs.poll(0.5)
+
+
+def _wait_listening(
+    port: int, nodes: dict[int, ChildProcess], out: Report, timeout_s: float
+) -> bool:
+    """Until the seed node accepts TCP on ``port`` (True) or ``timeout_s`` passes."""
+    deadline = time.monotonic() + timeout_s
+    n = len(nodes)
+    while time.monotonic() < deadline:
+        running = sum(1 for p in nodes.values() if p.popen.poll() is None)
+        out.show(f"planner nodes starting… {running}/{n} running, waiting for the seed to listen")
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+                return True
+        except OSError:
+            time.sleep(0.2)  # pacing of the probe only; the wait ends on the condition
+    return False
 
 
 def _start_mocks(run: _Launch, mocks: dict[int, ChildProcess], out: Report) -> dict[int, str]:

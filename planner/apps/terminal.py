@@ -14,7 +14,7 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from typing import IO, Any
 
-PIPE_INTERVAL_S = 2.0
+PIPE_INTERVAL_S = 1.0
 """Least time between two status lines on a pipe (a change waits for the next slot)."""
 
 
