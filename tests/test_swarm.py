@@ -133,8 +133,13 @@ def test_preview_against_a_running_swarm_writes_pictures_and_qgc_plans(tmp_path)
             check=False,
         )
         assert preview.returncode == 0, preview.stdout + preview.stderr
-        assert "local_cost" in preview.stdout and "network GDOP" in preview.stdout
-        for name in ("formation-3d.png", "formation-top.png", "consensus.png"):
+        assert "local cost [m]" in preview.stdout and "network GDOP" in preview.stdout
+        for name in (
+            "formation-3d.png",
+            "formation-top.png",
+            "formation-side.png",
+            "consensus.png",
+        ):
             assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
         plan = json.loads((out / "plan.json").read_text())
         stored = json.loads((workdir / "state" / "altitude-exp1-uav1-plan.json").read_text())

@@ -103,7 +103,7 @@ class CaseProgress:
         self.start = time.perf_counter()
 
     def __call__(self, message: str) -> None:
-        self.done += 1
+        self.done = min(self.done + 1, len(self.weights) - 1)
         elapsed = time.perf_counter() - self.start
         total = len(self.weights)
         spent = sum(self.weights[: self.done])

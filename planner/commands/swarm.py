@@ -66,6 +66,12 @@ def configure(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="each node waits this long for a round's messages",
     )
+    _run_options(p)
+    p.set_defaults(func=run)
+
+
+def _run_options(p: argparse.ArgumentParser) -> None:
+    """Faults, lingering, positions and where the results go."""
     p.add_argument(
         "--kill",
         type=_kill,
@@ -94,7 +100,6 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="logs and stored plans here (default: a new temporary folder, printed)",
     )
     p.add_argument("--json", type=Path, metavar="FILE", help="write the summary as JSON")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
