@@ -276,3 +276,24 @@ def test_serve_refuses_a_busy_port_in_one_line(planned, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "cannot listen on" in err[0]
     assert math.isfinite(planned[0].gdop_m)
+
+
+def test_every_file_of_the_page_is_package_data():
+    """pip install (editable or not) ships the page: pyproject's patterns cover every
+    file under static/, the licences of the shipped libraries among them."""
+    import fnmatch
+    import tomllib
+
+    patterns = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["tool"][
+        "setuptools"
+    ]["package-data"]["planner.apps.web"]
+    static = server.static_dir()
+    files = [p.relative_to(static.parent).as_posix() for p in static.rglob("*") if p.is_file()]
+    assert {"static/vendor/leaflet/LICENSE", "static/vendor/uplot/LICENSE"} <= set(files)
+
+    def covers(pattern: str, name: str) -> bool:  # setuptools' glob: "*" stops at "/"
+        a, b = pattern.split("/"), name.split("/")
+        return len(a) == len(b) and all(fnmatch.fnmatchcase(y, x) for x, y in zip(a, b))
+
+    missing = [f for f in files if not any(covers(pat, f) for pat in patterns)]
+    assert not missing, missing
