@@ -293,7 +293,9 @@ def test_every_file_of_the_page_is_package_data():
 
     def covers(pattern: str, name: str) -> bool:  # setuptools' glob: "*" stops at "/"
         a, b = pattern.split("/"), name.split("/")
-        return len(a) == len(b) and all(fnmatch.fnmatchcase(y, x) for x, y in zip(a, b))
+        return len(a) == len(b) and all(
+            fnmatch.fnmatchcase(y, x) for x, y in zip(a, b, strict=True)
+        )
 
     missing = [f for f in files if not any(covers(pat, f) for pat in patterns)]
     assert not missing, missing
