@@ -11,8 +11,8 @@ counters reach them, and only then prints the report; ``--heartbeat S`` makes it
 a ``status`` every S seconds meanwhile.
 
 ``python tests/meshprobe.py adversary ...`` joins as an observer, captures one message of
-each member, then puts garbage, a wrong version, a wrong mission, a
-non-member sender, non-finite values, a wrong dimension, forged tags and verbatim replays
+each member, then puts garbage, an oversized message, a wrong version, a wrong mission, a
+non-member sender, forged tags (one over non-finite values) and verbatim replays
 of the captured messages (state, or the status heartbeats of ``peer --hold --heartbeat``)
 into the mesh, prints what it sent, and stays connected until
 its stdin closes.
@@ -22,8 +22,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import queue
+import struct
 import subprocess
 import sys
 import threading
@@ -32,9 +34,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from links.mesh.body import encode_body
 from links.mesh.bus import MeshConfig
 from links.mesh.linkmodel import PerfectLinks
-from links.mesh.wire import WIRE_VERSION, Envelope, canonical
+from links.mesh.wire import MAX_MESSAGE_BYTES, WIRE_VERSION, Envelope, frame
 from links.mesh.zenoh_bus import LOOPBACK_LISTEN, ZenohBus, zenoh_config
 from planner.core.linkmodel import SeededLinkModel
 
@@ -263,8 +266,19 @@ def run_peer(args: argparse.Namespace) -> int:
     return 0
 
 
-def _forge(fields: dict[str, Any], tag: str | None) -> bytes:
-    return canonical(fields if tag is None else {**fields, "tag": tag})
+def _forge(key: bytes | None = None, body: dict[str, Any] | bytes = b"", **over: Any) -> bytes:
+    """A message built by hand: a state of ``over`` (header fields), tagged with ``key``;
+    ``body`` is a dict to encode or the body's bytes as they go on the wire."""
+    fields: dict[str, Any] = {"round": 0, "seq": time.time_ns() // 1000, "kind": "state"}
+    fields.update(over)
+    data = body if isinstance(body, bytes) else encode_body(body)
+    return frame(body=data, key=key, **fields)
+
+
+def _inf_body(dim: int) -> bytes:
+    """A state body whose x is all infinities (encode_body would refuse to make it)."""
+    text = b'{"x":{"$f":[0,%d]}}' % dim
+    return struct.pack(">I", len(text)) + text + struct.pack(f"<{dim}d", *[math.inf] * dim)
 
 
 def run_adversary(args: argparse.Namespace) -> int:
@@ -281,43 +295,29 @@ def run_adversary(args: argparse.Namespace) -> int:
         victim = min(members)
         key = bus.keys.key("state", victim)
         dim = args.dim
-
-        def envelope(**over: Any) -> dict[str, Any]:
-            base = {
-                "v": WIRE_VERSION,
-                "mission": args.mission,
-                "sender": victim,
-                "kind": "state",
-                "round": 0,
-                "seq": time.time_ns() // 1000,
-                "body": {"x": [0.0] * dim},
-            }
-            base.update(over)
-            return base
-
-        nan_text = canonical(envelope()).replace(b"[0.0", b"[NaN", 1)
+        x = {"x": [0.0] * dim}
+        wrong_key = b"not-the-mission-key!"
+        mine = {"mission": args.mission, "sender": victim, "body": x}
         shots: list[tuple[str, str, bytes]] = [
             ("garbage", key, b"\xff\xfe\x00 not json"),
             ("garbage", key, b"[1, 2, 3]"),
             ("garbage", key, b'{"v": 1, "hello": 2}'),
             ("garbage", bus.keys.prefix + "/nonsense", b"{}"),
-            ("wrong_version", key, _forge(envelope(v=2), "0" * 64)),
-            ("wrong_mission", key, _forge(envelope(mission="other-mission"), "0" * 64)),
+            ("oversized", key, b"PX" + b"\x00" * (MAX_MESSAGE_BYTES + 1)),
+            ("wrong_version", key, _forge(wrong_key, version=WIRE_VERSION + 1, **mine)),
+            ("wrong_mission", key, _forge(wrong_key, **{**mine, "mission": "other-mission"})),
             (
                 "non_member",
                 bus.keys.prefix + "/state/77",
-                _forge(envelope(sender=77), "0" * 64),
+                _forge(wrong_key, **{**mine, "sender": 77}),
             ),
-            ("bad_value", key, nan_text),
-            ("bad_value", key, canonical(envelope()).replace(b"[0.0", b"[1e999", 1)),
-            ("bad_value", key, _forge(envelope(body={"x": [0.0] * (dim + 1)}), "0" * 64)),
-            ("forged", key, _forge(envelope(), "0" * 64)),
-            ("forged", key, _forge(envelope(), None)),
+            ("forged", key, _forge(wrong_key, **mine)),
+            ("forged", key, _forge(None, **mine)),
+            ("forged", key, _forge(None, **{**mine, "body": _inf_body(dim)})),
         ]
         replayed_senders = []
         for sender, env in sorted(captured.items()):
-            raw = _forge(env.fields(), env.tag)
-            shots.append(("replayed", bus.keys.key(env.kind, sender), raw))
+            shots.append(("replayed", bus.keys.key(env.kind, sender), env.raw))
             replayed_senders.append(sender)
         injected: dict[str, int] = {}
         for reason, k, payload in shots:

@@ -90,12 +90,15 @@ def test_partition_blocks_both_directions_until_healed(net: MemoryNetwork, trio)
 def test_loss_is_per_direction(net: MemoryNetwork, trio) -> None:
     a, b, _ = trio
     net.set_loss(1, 2, 0.5)
-    n = 400
+    n, heard_by_a, heard_by_b = 400, 0, 0
     for k in range(n):
         a.publish("state", k, {"x": [0, 0]})
         b.publish("state", k, {"x": [0, 0]})
-    heard_by_b = sum(e.sender == 1 for e in drain_all(b))
-    heard_by_a = sum(e.sender == 2 for e in drain_all(a))
+        if k % 32 == 31:  # well within each sender's queue
+            heard_by_b += sum(e.sender == 1 for e in drain_all(b, 0.0))
+            heard_by_a += sum(e.sender == 2 for e in drain_all(a, 0.0))
+    heard_by_b += sum(e.sender == 1 for e in drain_all(b))
+    heard_by_a += sum(e.sender == 2 for e in drain_all(a))
     assert heard_by_a == n  # the reverse direction is untouched
     # binomial(400, 0.5): sd = 10; seeded, so this is a check of the mechanism not luck
     assert abs(heard_by_b - n / 2) <= 50

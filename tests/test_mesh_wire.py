@@ -1,22 +1,29 @@
-"""The wire format: round trip, signing, and every rejection reason."""
+"""The wire format: round trip, signing before parsing, the size cap, every rejection."""
 
 from __future__ import annotations
 
 import hashlib
 import hmac
 import json
+import struct
 
+import numpy as np
 import pytest
 
+from links.mesh.body import MAX_DEPTH, decode_body, encode_body
 from links.mesh.errors import Reason, WireError
 from links.mesh.keys import KINDS
 from links.mesh.wire import (
+    HEADER,
     MAX_MESSAGE_BYTES,
+    TAG_BYTES,
+    WIRE_VERSION,
     ReplayGuard,
     SeqCounter,
     WireSpec,
-    canonical,
     decode,
+    frame,
+    mission_digest,
     seal,
 )
 
@@ -25,22 +32,20 @@ SPEC = WireSpec("exp3", frozenset({1, 2, 3}), dim=3)
 SPEC_KEYED = WireSpec("exp3", frozenset({1, 2, 3}), dim=3, key=KEY)
 
 
-def fields(**over: object) -> dict[str, object]:
-    base: dict[str, object] = {
-        "v": 1,
-        "mission": "exp3",
-        "sender": 2,
-        "kind": "state",
-        "round": 4,
-        "seq": 100,
-        "body": {"x": [0.1, -2.5, 3.0]},
-    }
-    base.update(over)
-    return base
+def raw(key: bytes | None = None, body: dict | bytes | None = None, **over: object) -> bytes:
+    """A message of sender 2, kind state, round 4, seq 100 with fields changed by ``over``."""
+    fields: dict = {"mission": "exp3", "sender": 2, "kind": "state", "round": 4, "seq": 100}
+    fields.update(over)
+    if body is None:
+        body = {"x": [0.1, -2.5, 3.0]}
+    data = body if isinstance(body, bytes) else encode_body(body)
+    return frame(body=data, key=key, **fields)  # type: ignore[arg-type]
 
 
-def raw(**over: object) -> bytes:
-    return json.dumps(fields(**over)).encode()
+def skeleton(text: bytes, floats: tuple[float, ...] = ()) -> bytes:
+    """A body from a hand-written JSON skeleton and float block (what a hostile sender
+    could put on the wire)."""
+    return struct.pack(">I", len(text)) + text + np.asarray(floats, "<f8").tobytes()
 
 
 def rejected(payload: bytes, spec: WireSpec = SPEC, key_expr: str | None = None) -> Reason:
@@ -52,31 +57,34 @@ def rejected(payload: bytes, spec: WireSpec = SPEC, key_expr: str | None = None)
 @pytest.mark.parametrize("key", [None, KEY])
 def test_round_trip_keeps_every_field(key: bytes | None) -> None:
     x = [0.1, -1e-300, 1.7976931348623157e308]
+    body = {"x": x, "f": 1, "shares": {"1": {"z": [0.5, 0.25], "y": 2.0}}, "best": None}
     env, payload = seal(
-        mission="exp3", sender=2, kind="state", round=4, seq=7, body={"x": x, "f": 1}, key=key
+        mission="exp3", sender=2, kind="state", round=4, seq=7, body=body, key=key, epoch=3
     )
     spec = SPEC_KEYED if key else SPEC
     got = decode(payload, spec, key_expr="parallax/exp3/state/2")
-    assert got == env
+    assert got == env and got.body == body and got.epoch == 3
     assert got.x == x  # floats survive exactly
     assert (got.tag is not None) == (key is not None)
-    assert payload == canonical({**env.fields(), **({"tag": env.tag} if env.tag else {})})
+    assert got.raw == payload
 
 
-def test_tag_is_hmac_sha256_of_the_canonical_fields() -> None:
-    env, payload = seal(mission="exp3", sender=1, kind="status", round=0, seq=1, body={}, key=KEY)
-    doc = json.loads(payload)
-    tag = doc.pop("tag")
-    text = json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()
-    assert tag == hmac.new(KEY, text, hashlib.sha256).hexdigest() == env.tag
+def test_float_arrays_travel_in_binary_and_take_fewer_bytes_than_json() -> None:
+    x = [float(v) for v in np.random.default_rng(1).normal(size=40)]
+    body = {"x": x, "shares": {str(j): {"z": x, "y": 0.5} for j in range(4)}}
+    data = encode_body(body)
+    assert decode_body(data) == body
+    assert len(data) < 0.6 * len(json.dumps(body, separators=(",", ":")))
 
 
-def test_integer_vectors_are_accepted_as_floats_and_their_tag_still_checks() -> None:
-    f = fields(body={"x": [1, 2, 3]})
-    f["tag"] = hmac.new(KEY, canonical(f), hashlib.sha256).hexdigest()
-    env = decode(json.dumps(f).encode(), SPEC_KEYED)
-    assert env.x == [1.0, 2.0, 3.0]
-    assert all(type(v) is float for v in env.x)
+def test_header_layout_and_tag_over_header_and_body() -> None:
+    env, payload = seal(mission="exp3", sender=1, kind="status", round=5, seq=9, body={}, key=KEY)
+    magic, v, code, flags, digest, sender, epoch, rnd, seq, length = HEADER.unpack_from(payload)
+    assert (magic, v, code, flags) == (b"PX", WIRE_VERSION, 2, 1)
+    assert (digest, sender, epoch, rnd, seq) == (mission_digest("exp3"), 1, 0, 5, 9)
+    assert len(payload) == HEADER.size + length + TAG_BYTES
+    tag = hmac.new(KEY, payload[:-TAG_BYTES], hashlib.sha256).digest()
+    assert payload[-TAG_BYTES:] == tag == env.tag
 
 
 @pytest.mark.parametrize(
@@ -85,14 +93,9 @@ def test_integer_vectors_are_accepted_as_floats_and_their_tag_still_checks() -> 
         b"",
         b"\xff\xfe\x00",
         b"not json",
-        b"[1, 2]",
-        b"42",
-        b'"text"',
-        b"null",
-        b'{"v": 1}',
-        b'{"v":1,"v":1,"mission":"exp3","sender":2,"kind":"state","round":0,"seq":1,"body":{}}',
-        b"[" * 100_000,
-        b" " * (MAX_MESSAGE_BYTES + 1),
+        b'{"v": 2, "mission": "exp3"}',
+        b"PX" + b"\x00" * 10,
+        b"QX" + raw()[2:],
     ],
     ids=lambda p: repr(p[:20]),
 )
@@ -100,86 +103,115 @@ def test_garbage_bytes(payload: bytes) -> None:
     assert rejected(payload) is Reason.GARBAGE
 
 
-@pytest.mark.parametrize(
-    "over",
-    [
-        {"extra": 1},
-        {"sender": "2"},
-        {"sender": True},
-        {"sender": 2.0},
-        {"round": None},
-        {"seq": 1.5},
-        {"kind": "hello"},
-        {"kind": "alive"},
-        {"body": [1, 2, 3]},
-        {"mission": 5},
-        {"tag": "abc"},
-        {"tag": 5},
-    ],
-    ids=str,
-)
-def test_wrong_shape_is_garbage(over: dict[str, object]) -> None:
-    assert rejected(raw(**over)) is Reason.GARBAGE
+def test_anything_over_the_cap_is_dropped_at_the_header_even_if_signed() -> None:
+    big = raw(key=KEY, body={"pad": "a" * MAX_MESSAGE_BYTES})
+    assert rejected(big, SPEC_KEYED) is Reason.OVERSIZED
+    assert rejected(b" " * (MAX_MESSAGE_BYTES + 1)) is Reason.OVERSIZED
+    small = WireSpec("exp3", frozenset({1, 2, 3}), dim=3, max_bytes=HEADER.size + 10)
+    assert rejected(raw(), small) is Reason.OVERSIZED
 
 
-@pytest.mark.parametrize("missing", ["mission", "sender", "kind", "round", "seq", "body"])
-def test_missing_field_is_garbage(missing: str) -> None:
-    f = fields()
-    del f[missing]
-    assert rejected(json.dumps(f).encode()) is Reason.GARBAGE
+@pytest.mark.parametrize("code", [0, 5, 255])
+def test_unknown_kinds_are_garbage(code: int) -> None:
+    assert rejected(raw(kind=code)) is Reason.GARBAGE
 
 
-@pytest.mark.parametrize("v", [0, 2, "1", 1.0, True, None])
-def test_wrong_version(v: object) -> None:
-    assert rejected(raw(v=v)) is Reason.WRONG_VERSION
+def test_a_length_that_does_not_add_up_is_garbage() -> None:
+    good = raw()
+    assert rejected(good + b"\x00") is Reason.GARBAGE
+    assert rejected(good[:-1]) is Reason.GARBAGE
+    unsigned_but_flagged = bytearray(good)
+    unsigned_but_flagged[4] = 1  # says a tag follows
+    assert rejected(bytes(unsigned_but_flagged)) is Reason.GARBAGE
 
 
-def test_a_future_version_with_other_fields_is_still_wrong_version() -> None:
-    assert rejected(b'{"v": 2, "whatever": []}') is Reason.WRONG_VERSION
+@pytest.mark.parametrize("version", [0, 1, 3, 255])
+def test_wrong_version(version: int) -> None:
+    assert rejected(raw(version=version)) is Reason.WRONG_VERSION
 
 
-@pytest.mark.parametrize("mission", ["exp4", "", "EXP3"])
+def test_the_json_envelope_of_version_1_is_not_read() -> None:
+    old = b'{"v":1,"mission":"exp3","sender":2,"kind":"state","round":0,"seq":1,"body":{}}'
+    assert rejected(old) is Reason.GARBAGE
+
+
+@pytest.mark.parametrize("mission", ["exp4", "EXP3", "e"])
 def test_wrong_mission(mission: str) -> None:
     assert rejected(raw(mission=mission)) is Reason.WRONG_MISSION
 
 
-@pytest.mark.parametrize("sender", [0, 4, 77, -1])
+@pytest.mark.parametrize("sender", [0, 4, 77])
 def test_non_member(sender: int) -> None:
     assert rejected(raw(sender=sender)) is Reason.NON_MEMBER
+
+
+def test_with_a_key_a_missing_or_wrong_tag_is_forged_before_the_body_is_read() -> None:
+    assert rejected(raw(), SPEC_KEYED) is Reason.FORGED
+    good = raw(key=KEY)
+    assert decode(good, SPEC_KEYED).seq == 100
+    for i in (0 + 20, HEADER.size + 3, len(good) - 1):  # header, body, tag
+        tampered = bytearray(good)
+        tampered[i] ^= 0x01
+        assert rejected(bytes(tampered), SPEC_KEYED) in (Reason.FORGED, Reason.NON_MEMBER)
+    assert rejected(raw(key=b"another-key-of-16-bytes"), SPEC_KEYED) is Reason.FORGED
+    # a body that would be garbage or deep is never looked at without a valid tag
+    deep = skeleton(b'{"a":' + b"[" * 5000 + b"]" * 5000 + b"}")
+    assert rejected(raw(body=deep), SPEC_KEYED) is Reason.FORGED
+    unsigned_tagged = raw(body=deep) + b"\x00" * TAG_BYTES
+    assert rejected(unsigned_tagged, SPEC_KEYED) is Reason.GARBAGE  # flag not set
+
+
+def test_without_a_key_tags_are_not_required() -> None:
+    assert decode(raw(), SPEC).tag is None
+    assert decode(raw(key=b"whatever-key-16bytes"), SPEC).tag is not None
 
 
 @pytest.mark.parametrize(
     "text",
     [
-        b'"x":[NaN,0,0]',
-        b'"x":[Infinity,0,0]',
-        b'"x":[-Infinity,0,0]',
-        b'"x":[1e999,0,0]',
-        b'"x":[10' + b"0" * 400 + b",0,0]",
-        b'"x":[0,0,0],"deep":{"a":[[NaN]]}',
-        b'"x":[0,0,0],"t":1e400',
+        b"[1,2]",
+        b"not json",
+        b'{"x":{"$f":[0,3]},"x":1}',
+        b'{"x":{"$f":[0,4]}}',
+        b'{"x":{"$f":[-1,1]}}',
+        b'{"x":{"$f":[0,3],"y":1}}',
+        b'{"x":{"$f":[0,3]},"$g":1}',
+        b'{"x":{"$f":[0,3]},"n":1' + b"0" * 5000 + b"}",
+        b'{"x":{"$f":[0,3]},"d":' + b"[" * (MAX_DEPTH + 1) + b"]" * (MAX_DEPTH + 1) + b"}",
+        b'{"x":{"$f":[0,3]},"d":' + b"[" * 30_000 + b"]" * 30_000 + b"}",
     ],
     ids=lambda t: t.decode()[:30],
 )
-def test_non_finite_numbers_anywhere_are_bad_values(text: bytes) -> None:
-    payload = raw().replace(b'"x": [0.1, -2.5, 3.0]', text)
-    assert payload != raw()
-    assert rejected(payload) is Reason.BAD_VALUE
+def test_a_bad_body_is_garbage_and_never_recurses(text: bytes) -> None:
+    body = skeleton(text, (0.0, 1.0, 2.0))
+    assert rejected(raw(key=KEY, body=body), SPEC_KEYED) is Reason.GARBAGE
+
+
+def test_a_block_that_is_not_whole_doubles_is_garbage() -> None:
+    body = skeleton(b'{"x":{"$f":[0,3]}}', (0.0, 1.0, 2.0)) + b"\x00"
+    assert rejected(raw(body=body)) is Reason.GARBAGE
+
+
+@pytest.mark.parametrize(
+    ("text", "floats"),
+    [
+        (b'{"x":{"$f":[0,3]}}', (float("nan"), 0.0, 0.0)),
+        (b'{"x":{"$f":[0,3]}}', (0.0, float("inf"), 0.0)),
+        (b'{"x":[NaN,0,0]}', ()),
+        (b'{"x":[1e999,0,0]}', ()),
+        (b'{"x":[0,0,0],"deep":{"a":[[-Infinity]]}}', ()),
+        (b'{"x":[0,0,0],"t":1e400}', ()),
+        (b'{"x":[1' + b"0" * 400 + b",0,0]}", ()),
+    ],
+    ids=lambda t: repr(t)[:30],
+)
+def test_non_finite_numbers_anywhere_are_bad_values(text: bytes, floats: tuple) -> None:
+    assert rejected(raw(body=skeleton(text, floats))) is Reason.BAD_VALUE
 
 
 @pytest.mark.parametrize(
     "body",
-    [
-        {},
-        {"x": []},
-        {"x": [1.0, 2.0]},
-        {"x": [1.0, 2.0, 3.0, 4.0]},
-        {"x": "1,2,3"},
-        {"x": [1.0, "2", 3.0]},
-        {"x": [1.0, True, 3.0]},
-        {"x": [1.0, None, 3.0]},
-        {"x": {"a": 1}},
-    ],
+    [{}, {"x": [1.0, 2.0]}, {"x": [1.0, 2.0, 3.0, 4.0]}, {"x": "1,2,3"}, {"x": [1.0, "2", 3.0]}],
     ids=str,
 )
 def test_vector_of_wrong_shape_is_bad_value(body: dict[str, object]) -> None:
@@ -189,55 +221,21 @@ def test_vector_of_wrong_shape_is_bad_value(body: dict[str, object]) -> None:
 def test_commit_is_not_a_kind() -> None:
     """The committed plan is never published on its own key: ``commit`` is garbage."""
     assert "commit" not in KINDS
-    assert rejected(raw(kind="commit")) is Reason.GARBAGE
     with pytest.raises(WireError):
         seal(mission="exp3", sender=1, kind="commit", round=0, seq=0, body={"x": [1.0]})
 
 
-def test_status_and_info_need_no_vector() -> None:
+def test_status_beat_and_info_need_no_vector() -> None:
     assert decode(raw(kind="status", body={"phase": "hold"}), SPEC).body == {"phase": "hold"}
     assert decode(raw(kind="info", body={}), SPEC).kind == "info"
+    assert decode(raw(kind="beat", body={"members": [1, 2]}), SPEC).kind == "beat"
 
 
-@pytest.mark.parametrize("over", [{"round": -1}, {"seq": -5}])
-def test_negative_round_or_seq_is_bad_value(over: dict[str, object]) -> None:
-    assert rejected(raw(**over)) is Reason.BAD_VALUE
-
-
-def test_key_expression_must_agree_with_the_envelope() -> None:
+def test_key_expression_must_agree_with_the_header() -> None:
     assert decode(raw(), SPEC, key_expr="parallax/exp3/state/2").sender == 2
     assert rejected(raw(), key_expr="parallax/exp3/state/3") is Reason.GARBAGE
-    assert rejected(raw(), key_expr="parallax/exp3/commit/2") is Reason.GARBAGE
+    assert rejected(raw(), key_expr="parallax/exp3/status/2") is Reason.GARBAGE
     assert rejected(raw(), key_expr="parallax/exp3/whatever") is Reason.GARBAGE
-
-
-def test_with_a_key_a_missing_or_wrong_tag_is_forged() -> None:
-    assert rejected(raw(), SPEC_KEYED) is Reason.FORGED
-    assert rejected(raw(tag="0" * 64), SPEC_KEYED) is Reason.FORGED
-    _, good = seal(
-        mission="exp3", sender=2, kind="state", round=4, seq=9, body={"x": [1, 2, 3]}, key=KEY
-    )
-    assert decode(good, SPEC_KEYED).seq == 9
-    # any change to a signed field breaks the tag
-    tampered = good.replace(b'"round":4', b'"round":5')
-    assert tampered != good
-    assert rejected(tampered, SPEC_KEYED) is Reason.FORGED
-    # a tag made with another key is forged too
-    _, other = seal(
-        mission="exp3",
-        sender=2,
-        kind="state",
-        round=4,
-        seq=9,
-        body={"x": [1, 2, 3]},
-        key=b"another-key-of-16-bytes",
-    )
-    assert rejected(other, SPEC_KEYED) is Reason.FORGED
-
-
-def test_without_a_key_tags_are_not_required() -> None:
-    assert decode(raw(), SPEC).tag is None
-    assert decode(raw(tag="a" * 64), SPEC).tag == "a" * 64
 
 
 def test_seal_refuses_what_it_could_not_send() -> None:
@@ -246,13 +244,18 @@ def test_seal_refuses_what_it_could_not_send() -> None:
     assert err.value.reason is Reason.BAD_VALUE
     with pytest.raises(WireError):
         seal(mission="exp3", sender=1, kind="status", round=0, seq=0, body={"o": object()})
+    with pytest.raises(WireError) as err:
+        seal(mission="exp3", sender=1, kind="status", round=0, seq=0, body={"$f": 1})
+    assert err.value.reason is Reason.GARBAGE
+    with pytest.raises(WireError):
+        seal(mission="exp3", sender=1, kind="status", round=-1, seq=0, body={})
 
 
 def test_replay_guard_needs_strictly_increasing_seq_per_sender_and_kind() -> None:
     guard = ReplayGuard()
 
     def env(sender: int, kind: str, seq: int):
-        return decode(raw(sender=sender, kind=kind, seq=seq, body={"x": [0, 0, 0]}), SPEC)
+        return decode(raw(sender=sender, kind=kind, seq=seq, body={"x": [0.0, 0.0, 0.0]}), SPEC)
 
     assert guard.accept(env(1, "state", 10))
     assert not guard.accept(env(1, "state", 10))
@@ -275,11 +278,6 @@ def test_seq_counter_is_seeded_from_the_wall_clock() -> None:
     before = time.time_ns() // 1000
     s = SeqCounter().next()
     assert before <= s <= time.time_ns() // 1000
-
-
-def test_an_integer_with_too_many_digits_is_garbage_not_a_crash() -> None:
-    payload = raw().replace(b'"round": 4', b'"round": 1' + b"0" * 5000)
-    assert rejected(payload) is Reason.GARBAGE
 
 
 @pytest.mark.parametrize("body", [{}, {"x": "123"}, {"x": 5}, {"x": [1, "a"]}, {"x": {"a": 1}}])

@@ -19,6 +19,7 @@ from planner.core.linkmodel import SeededLinkModel
 
 KEY_HEX = "00112233445566778899aabbccddeeff"
 REASONS = (
+    "oversized",
     "garbage",
     "wrong_version",
     "wrong_mission",
@@ -325,10 +326,10 @@ def test_nodes_count_garbage_forged_and_replayed_messages_and_keep_going(procs) 
     injected = shot["injected"]
     assert set(injected) == {
         "garbage",
+        "oversized",
         "wrong_version",
         "wrong_mission",
         "non_member",
-        "bad_value",
         "forged",
         "replayed",
     }

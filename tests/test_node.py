@@ -10,7 +10,6 @@ is deterministic, so the plans are compared bit for bit with the in-process simu
 from __future__ import annotations
 
 import asyncio
-import json
 from pathlib import Path
 
 import numpy as np
@@ -20,9 +19,10 @@ from pymavlink import mavutil
 
 from links.mavlink.items import deg_to_e7
 from links.mavlink.mock.config import Faults, MockConfig, Persona
+from links.mesh.body import encode_body
 from links.mesh.bus import MeshConfig
 from links.mesh.keys import MissionKeys
-from links.mesh.wire import WIRE_VERSION, Envelope, canonical
+from links.mesh.wire import MAX_MESSAGE_BYTES, WIRE_VERSION, frame
 from planner.assemble import Overrides, build_epoch, build_schedule
 from planner.core import dsspa
 from planner.core.frames import enu_to_geodetic
@@ -148,11 +148,11 @@ def test_a_lost_cut_vertex_is_replanned_around_over_the_repaired_graph(tmp_path)
 # -- hostile traffic ---------------------------------------------------------------------
 
 ENVELOPE_REASONS = (
+    "oversized",
     "garbage",
     "wrong_version",
     "wrong_mission",
     "non_member",
-    "bad_value",
     "forged",
 )
 
@@ -161,30 +161,23 @@ def _bad_envelopes(scenario: Scenario, uid: int) -> list[tuple[str, str, bytes]]
     """Messages on ``uid``'s keys that the mesh must refuse, with the reason expected."""
     keys = MissionKeys(scenario.name)
     state, status = keys.key("state", uid), keys.key("status", uid)
-    base = {
-        "v": WIRE_VERSION,
-        "mission": scenario.name,
-        "sender": uid,
-        "kind": "status",
-        "round": 0,
-        "seq": 1,
-        "body": {"phase": "planning"},
-    }
+    other = b"a key that is not the mission's"
+    base = {"mission": scenario.name, "sender": uid, "kind": "status", "round": 0, "seq": 1}
+    body = encode_body({"phase": "planning"})
+
+    def forged(key: bytes | None = other, **over: object) -> bytes:
+        return frame(**{**base, **over}, body=body, key=key)  # type: ignore[arg-type]
+
     return [
-        ("garbage", status, b"\xff\xfe not json at all"),
+        ("oversized", status, b"PX" + bytes(MAX_MESSAGE_BYTES)),
+        ("garbage", status, b"\xff\xfe not a message at all"),
         ("garbage", state, b'{"v": 1, "hello": 2}'),
-        ("wrong_version", status, canonical({**base, "v": WIRE_VERSION + 1})),
-        ("wrong_mission", status, canonical({**base, "mission": "another-mission"})),
-        ("non_member", status, canonical({**base, "sender": 999})),
-        ("bad_value", status, canonical({**base, "body": {"p": 0.5}}).replace(b"0.5", b"NaN")),
-        ("forged", status, canonical(base)),  # no tag while a key is set
-        ("forged", status, json.dumps({**base, "tag": "ab" * 32}).encode()),
+        ("wrong_version", status, forged(version=WIRE_VERSION + 1)),
+        ("wrong_mission", status, forged(mission="another-mission")),
+        ("non_member", status, forged(sender=999)),
+        ("forged", status, forged(None)),  # no tag while a key is set
+        ("forged", status, forged()),  # a tag under another key
     ]
-
-
-def _raw(env: Envelope) -> bytes:
-    """The bytes a sender put on the wire for ``env`` (canonical fields and its tag)."""
-    return canonical({**env.fields(), "tag": env.tag})
 
 
 def _member_bodies(scenario: Scenario, uid: int) -> tuple[dict, dict]:
@@ -227,7 +220,7 @@ def test_garbage_forged_replayed_and_foreign_messages_are_counted_and_ignored(tm
                     bus.publish("state", f.status(uid).round, malformed)
                     bus.publish("state", f.status(uid).round, stale)
                 for (uid, kind), env in captured.items():  # genuine and signed, sent again
-                    f.network.inject(MissionKeys(scenario.name).key(kind, uid), _raw(env))
+                    f.network.inject(MissionKeys(scenario.name).key(kind, uid), env.raw)
                 await asyncio.sleep(0.05)
             assert not any(f.status(i).committed for i in f.ids)  # all of it mid-run
         finally:

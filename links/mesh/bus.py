@@ -22,7 +22,7 @@ from __future__ import annotations
 import threading
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any, Self
@@ -31,7 +31,7 @@ from links.mesh.errors import MeshClosedError, MeshConfigError, MeshTimeoutError
 from links.mesh.inbox import Inbox, InboxStats
 from links.mesh.keys import PUBLISHED_KINDS, MissionKeys, validate_mission, validate_node_id
 from links.mesh.linkmodel import LinkModel
-from links.mesh.wire import VECTOR_KINDS, Envelope, SeqCounter, WireSpec, seal
+from links.mesh.wire import MAX_MESSAGE_BYTES, VECTOR_KINDS, Envelope, SeqCounter, WireSpec, seal
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,7 +45,7 @@ class MeshConfig:
         dim: length of ``body.x`` in state messages; None accepts any.
         key: pre-shared mission key (≥ 16 bytes); enables tags and replay rejection.
         link_model: applied on receipt; None means every link is up.
-        inbox_capacity: size of the drop-oldest receive ring.
+        inbox_capacity: messages queued per sender (its oldest dropped when full).
         observer: join without taking part (a ground station): ``node_id`` need not be a
             member and :meth:`Bus.publish` is refused.
         vector_from: senders whose messages of ``filter_kinds`` this node wants (its
@@ -55,6 +55,8 @@ class MeshConfig:
             rejection. None (default) wants every member's; an empty set none (a ground
             station watching status only).
         filter_kinds: the kinds ``vector_from`` applies to (default: state).
+        max_message_bytes: longer messages are dropped at the header (``oversized``).
+        clock: the clock of :meth:`Bus.last_heard` (the node's own).
     """
 
     mission: str
@@ -63,10 +65,12 @@ class MeshConfig:
     dim: int | None = None
     key: bytes | None = field(default=None, repr=False)
     link_model: LinkModel | None = None
-    inbox_capacity: int = 1024
+    inbox_capacity: int = 64
     observer: bool = False
     vector_from: frozenset[int] | None = None
     filter_kinds: frozenset[str] = VECTOR_KINDS
+    max_message_bytes: int = MAX_MESSAGE_BYTES
+    clock: Callable[[], float] = field(default=time.monotonic, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         validate_mission(self.mission)
@@ -88,7 +92,7 @@ class MeshConfig:
 
     @property
     def spec(self) -> WireSpec:
-        return WireSpec(self.mission, self.members, self.dim, self.key)
+        return WireSpec(self.mission, self.members, self.dim, self.key, self.max_message_bytes)
 
     @property
     def peers(self) -> frozenset[int]:
@@ -136,6 +140,7 @@ class Bus(ClosesOnExit, ABC):
             capacity=config.inbox_capacity,
             vector_from=config.vector_from,
             keys=self.keys,
+            clock=config.clock,
         )
         self.inbox.set_vector_from(config.vector_from, config.filter_kinds)
         self._seq = SeqCounter()
@@ -188,8 +193,10 @@ class Bus(ClosesOnExit, ABC):
 
     # -- public interface -----------------------------------------------------------
 
-    def publish(self, kind: str, round: int, body: Mapping[str, Any]) -> Envelope:
-        """Sign and send a ``state`` or ``status`` message.
+    def publish(
+        self, kind: str, round: int, body: Mapping[str, Any], *, epoch: int = 0
+    ) -> Envelope:
+        """Sign and send a ``state``, ``status`` or ``beat`` message.
 
         Raises:
             WireError: the body holds a non-finite value or ``x`` of the wrong length.
@@ -210,11 +217,16 @@ class Bus(ClosesOnExit, ABC):
             seq=self._seq.next(),
             body=body,
             key=self.config.key,
+            epoch=epoch,
         )
         # A vector of the wrong length fails here, loudly, not silently at every receiver.
         dim = self.config.dim
         if kind in VECTOR_KINDS and dim is not None and len(env.x) != dim:
             raise WireError(Reason.BAD_VALUE, f"x has {len(env.x)} values, expected {dim}")
+        if len(payload) > self.config.max_message_bytes:
+            raise WireError(
+                Reason.OVERSIZED, f"{len(payload)} bytes > {self.config.max_message_bytes}"
+            )
         with self._lock:
             self._round = max(self._round, round)
         self._transmit(kind, self.keys.key(kind, self.config.node_id), payload)
@@ -251,12 +263,16 @@ class Bus(ClosesOnExit, ABC):
             return True
 
     def last_heard(self) -> dict[int, float]:
-        """``{peer: time.monotonic()}`` of the last message accepted from each peer.
+        """``{peer: time}`` (on ``MeshConfig.clock``) of the last authentic message.
 
-        A node that has heard nothing from a member for its loss timeout can treat it as
-        lost even while its liveliness token still shows (a hung process, a one-way link).
+        This, not liveliness, tells whether a member is alive: a liveliness token is not
+        signed, anyone on the network can declare one.
         """
         return self.inbox.last_heard()
+
+    def latest(self, kind: str = "beat") -> dict[int, Envelope]:
+        """The latest ``beat`` (a kind kept, not queued) accepted from each member."""
+        return self.inbox.latest(kind)
 
     def set_info(self, body: Mapping[str, Any]) -> None:
         """Set what this node answers to :meth:`get_info` (a JSON object, finite values)."""

@@ -37,9 +37,11 @@ class MeshConfigError(MeshError, ValueError):
 class Reason(StrEnum):
     """Why a received message was not delivered. The values are the counter names."""
 
+    OVERSIZED = "oversized"
+    """Longer than the size cap: dropped at the header, nothing else looked at."""
     GARBAGE = "garbage"
-    """Not a JSON object of the envelope's shape: bad bytes, unknown or missing keys,
-    wrong types, or a key expression that does not match the envelope."""
+    """Not a message of the wire format: bad header or length, a key expression that does
+    not match the header, or a body that is not a JSON skeleton of the allowed shape."""
     WRONG_VERSION = "wrong_version"
     WRONG_MISSION = "wrong_mission"
     NON_MEMBER = "non_member"

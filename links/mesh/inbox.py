@@ -1,19 +1,25 @@
 """The receiving edge shared by every bus: validate, apply the link model, buffer.
 
 Transports call :meth:`Inbox.offer` from their own threads (a Zenoh callback, the memory
-bus's delivery thread). ``offer`` only parses, checks and appends to a bounded ring under
-a short lock; it never blocks on the consumer and never calls the transport, as Zenoh
-callbacks require. When the ring is full the oldest message is dropped (and counted):
-for neighbour state the newest round matters most.
+bus's delivery thread). ``offer`` only checks and appends to a bounded queue under a short
+lock; it never blocks on the consumer and never calls the transport, as Zenoh callbacks
+require. Each sender has its own queue of at most ``per_sender`` messages; when it is
+full that sender's oldest message is dropped (and counted), so one member that floods
+cannot push the others' messages out. An authenticated, fresh message marks its sender
+heard (:meth:`Inbox.last_heard`, on the bus's clock) even when the link model then drops
+it; ``beat`` messages are kept only as the latest per sender (:meth:`Inbox.latest`).
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import heapq
+import itertools
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from links.mesh.errors import Reason, WireError
@@ -42,10 +48,13 @@ class Inbox:
         node_id: the receiving node (the link model's ``receiver``; its own messages are
             ignored).
         link_model: applied to every valid message; default :class:`PerfectLinks`.
-        capacity: ring size; the oldest message is dropped when full.
+        capacity: most messages queued per sender; a sender's oldest is dropped when its
+            queue is full (so at most ``capacity`` × members messages in all).
         vector_from: senders whose ``state`` messages are wanted (None: all);
             the others are dropped by key expression, before decoding (``filtered``).
         keys: the mission's key expressions (needed with ``vector_from``).
+        clock: the time of :meth:`last_heard` (the node's clock).
+        sticky_kinds: kinds kept as the latest message per sender instead of queued.
     """
 
     def __init__(
@@ -57,13 +66,21 @@ class Inbox:
         capacity: int = 1024,
         vector_from: frozenset[int] | None = None,
         keys: MissionKeys | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        sticky_kinds: frozenset[str] = frozenset({"beat"}),
     ) -> None:
         if capacity < 1:
             raise ValueError("capacity must be >= 1")
         self._spec = spec
         self._node_id = node_id
         self._model: LinkModel = link_model if link_model is not None else PerfectLinks()
-        self._ring: deque[Envelope] = deque(maxlen=capacity)
+        self._per_sender = capacity
+        self._queues: dict[int, deque[tuple[int, Envelope]]] = {}
+        self._queued = 0
+        self._order = itertools.count()
+        self._clock = clock
+        self._sticky = sticky_kinds
+        self._latest: dict[str, dict[int, Envelope]] = {k: {} for k in sticky_kinds}
         self._cond = threading.Condition()
         self._replay = ReplayGuard()
         self._rejections = dict.fromkeys((r.value for r in Reason), 0)
@@ -101,16 +118,21 @@ class Inbox:
             with self._cond:
                 self._from_self += 1
             raise WireError(Reason.GARBAGE, "message from this node itself")
-        # the link model shapes the rounds' traffic; an info reply answers a query
-        if env.kind != "info" and not self._model.accepts(env.sender, self._node_id, env.round):
-            self._count(Reason.DROPPED_BY_LINK_MODEL)
-            raise WireError(Reason.DROPPED_BY_LINK_MODEL, f"{env.sender}→{self._node_id}")
         if self._spec.key is not None and not self._replay.accept(env):
             self._count(Reason.REPLAYED)
             raise WireError(Reason.REPLAYED, f"seq {env.seq} from {env.sender} not new")
+        with self._cond:  # authentic and fresh: the sender is alive, whatever follows
+            self._last_heard[env.sender] = self._clock()
+        # the link model shapes the rounds' traffic; an info reply answers a query
+        if (
+            env.kind != "info"
+            and env.kind not in self._sticky
+            and not self._model.accepts(env.sender, self._node_id, env.round)
+        ):
+            self._count(Reason.DROPPED_BY_LINK_MODEL)
+            raise WireError(Reason.DROPPED_BY_LINK_MODEL, f"{env.sender}→{self._node_id}")
         with self._cond:
             self._accepted += 1
-            self._last_heard[env.sender] = time.monotonic()
         return env
 
     def set_vector_from(
@@ -144,12 +166,24 @@ class Inbox:
             env = self.check(payload, key_expr)
         except WireError:
             return None
+        except Exception:  # a bug in a check: count it as garbage, never raise or dump
+            self._count(Reason.GARBAGE)
+            return None
         with self._cond:
             if self._closed:
                 return None
-            if len(self._ring) == self._ring.maxlen:
+            if env.kind in self._sticky:
+                self._latest[env.kind][env.sender] = env
+                return env
+            queue = self._queues.get(env.sender)
+            if queue is None:
+                queue = self._queues[env.sender] = deque()
+            if len(queue) >= self._per_sender:
+                queue.popleft()
+                self._queued -= 1
                 self._overflowed += 1
-            self._ring.append(env)
+            queue.append((next(self._order), env))
+            self._queued += 1
             self._cond.notify_all()
             waiters = list(self._waiters)
         for loop, event in waiters:
@@ -168,7 +202,7 @@ class Inbox:
         (at most ``max_items``, oldest first). Returns ``[]`` on timeout or close."""
         deadline = time.monotonic() + max(0.0, timeout)
         with self._cond:
-            while not self._ring and not self._closed:
+            while not self._queued and not self._closed:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     break
@@ -180,7 +214,7 @@ class Inbox:
         loop = asyncio.get_running_loop()
         event = asyncio.Event()
         with self._cond:
-            if self._ring or self._closed:
+            if self._queued or self._closed:
                 return self._pop(max_items)
             self._waiters.add((loop, event))
         try:
@@ -195,8 +229,24 @@ class Inbox:
             return self._pop(max_items)
 
     def _pop(self, max_items: int | None) -> list[Envelope]:
-        n = len(self._ring) if max_items is None else min(max_items, len(self._ring))
-        return [self._ring.popleft() for _ in range(n)]
+        """The oldest ``max_items`` queued (all by default), in arrival order."""
+        n = self._queued if max_items is None else min(max_items, self._queued)
+        if n == self._queued:
+            merged = list(heapq.merge(*self._queues.values(), key=lambda e: e[0]))
+            self._queues.clear()
+        else:
+            merged = heapq.nsmallest(
+                n, itertools.chain(*self._queues.values()), key=lambda e: e[0]
+            )
+            for _, env in merged:
+                self._queues[env.sender].popleft()
+        self._queued -= n
+        return [env for _, env in merged]
+
+    def latest(self, kind: str = "beat") -> dict[int, Envelope]:
+        """The latest accepted message of a sticky ``kind`` from each sender."""
+        with self._cond:
+            return dict(self._latest.get(kind, {}))
 
     def rejections(self) -> dict[str, int]:
         """Rejected messages by reason (every :class:`Reason` value is a key)."""
@@ -204,7 +254,8 @@ class Inbox:
             return dict(self._rejections)
 
     def last_heard(self) -> dict[int, float]:
-        """``{sender: time.monotonic() of its last accepted message}``."""
+        """``{sender: clock time of its last authentic, fresh message}`` (even one the
+        link model dropped: it still proves the sender alive)."""
         with self._cond:
             return dict(self._last_heard)
 

@@ -5,6 +5,7 @@ Every key of a mission lives under ``parallax/<mission>``::
     parallax/<mission>/state/<sender>    per-round DSSPA state (kind ``state``)
     parallax/<mission>/status/<sender>   status for the ground station (kind ``status``)
     parallax/<mission>/info/<sender>     queryable: node information (kind ``info``)
+    parallax/<mission>/beat/<sender>     signed heartbeat: liveness, the sender's epoch
     parallax/<mission>/alive/<sender>    liveliness token of a running node
 
 ``<sender>`` is the node id in decimal. The mission id is one key-expression chunk made of
@@ -20,7 +21,7 @@ from dataclasses import dataclass
 from links.mesh.errors import MeshConfigError
 
 ROOT = "parallax"
-PUBLISHED_KINDS: tuple[str, ...] = ("state", "status")
+PUBLISHED_KINDS: tuple[str, ...] = ("state", "status", "beat")
 """Kinds sent with put (the ``info`` kind travels as a query reply)."""
 KINDS: tuple[str, ...] = (*PUBLISHED_KINDS, "info")
 

@@ -1,74 +1,80 @@
-"""The wire format: a versioned JSON envelope, signed with an optional mission key.
+"""The wire format: a fixed binary header, the body, and a tag checked before the body.
 
-Every message is one compact JSON object (UTF-8, at most :data:`MAX_MESSAGE_BYTES`)::
+Every message is ``header | body | tag``:
 
-    {"body":{"x":[0.5,1.25]},"kind":"state","mission":"exp3","round":7,
-     "sender":4,"seq":1765732800000123,"tag":"9f...","v":1}
-
-=========  =====================================================================
-``v``      int, the wire version, :data:`WIRE_VERSION` (1)
-``mission`` str, the mission id (also the second chunk of the key expression)
-``sender`` int, the node id; must be a member of the formation
-``kind``   ``"state"``, ``"status"`` or ``"info"``
-``round``  int ≥ 0, the sender's DSSPA round
-``seq``    int ≥ 0, strictly increasing per sender; seeded from the wall clock in
-           microseconds so that a restarted node's numbers are still higher
-``body``   object; for ``state`` it holds ``"x"``: a list of ``dim``
-           finite numbers (the decision vector)
-``tag``    optional: lowercase hex HMAC-SHA256, keyed with the mission key, over the
-           canonical encoding of all the other fields
-=========  =====================================================================
-
-The canonical encoding is ``json.dumps(fields, sort_keys=True, separators=(",", ":"),
-ensure_ascii=True, allow_nan=False)`` encoded as ASCII; the sender sends exactly that
-(plus the tag), and the receiver re-encodes what it parsed the same way to check the tag.
-
-JSON from the standard library is enough here: messages are small (a decision vector of
-a few hundred numbers at most), Python's float ``repr`` round-trips exactly, and it needs
-no extra dependency on a flight computer.
+=============  =====  ==============================================================
+field          bytes  meaning
+=============  =====  ==============================================================
+magic          2      ``b"PX"``
+version        1      :data:`WIRE_VERSION` (2)
+kind           1      1 ``state``, 2 ``status``, 3 ``info``, 4 ``beat``
+flags          1      bit 0: a tag follows the body
+(reserved)     1      0
+mission        8      the first 8 bytes of SHA-256 of the mission id
+sender         4      the node id (unsigned, big-endian like every field)
+epoch          4      the sender's epoch number (0 where it has none)
+round          4      the sender's round (or its status number)
+seq            8      strictly increasing per sender; seeded from the wall clock in µs
+length         4      bytes of the body
+body           length :mod:`links.mesh.body`: a JSON skeleton and a float64 block
+tag            32     HMAC-SHA256 under the mission key of everything before it
+=============  =====  ==============================================================
 
 :func:`decode` checks, in this order, and raises :class:`~links.mesh.errors.WireError`
-with the first failing reason: size, UTF-8 and JSON syntax, duplicate keys → ``garbage``;
-the ``NaN``/``Infinity`` literals → ``bad_value``; not an object → ``garbage``; ``v``
-missing → ``garbage``, not 1 → ``wrong_version``; unknown or missing keys, wrong types, a
-key expression that disagrees with ``kind``/``sender`` → ``garbage``; ``mission`` →
-``wrong_mission``; ``sender`` not a member → ``non_member``; negative ``round``/``seq``,
-a non-finite number anywhere (``1e999`` parses to infinity), ``body.x`` of the wrong
-length or type → ``bad_value``; with a mission key, a missing or wrong tag → ``forged``.
-Replays need state and are checked by :class:`ReplayGuard`.
+with the first failing reason, touching the body only once the header and the tag
+passed: more bytes than the cap → ``oversized``; shorter than a header, wrong magic →
+``garbage``; another version → ``wrong_version``; unknown kind → ``garbage``; mission →
+``wrong_mission``; sender not a member → ``non_member``; a key expression that disagrees
+with kind or sender, a length that does not add up → ``garbage``; with a mission key, no
+tag or a wrong one → ``forged``. Only then is the body decoded (``garbage``,
+``bad_value``: see :mod:`links.mesh.body`) and, for ``state``, ``x`` checked
+(``bad_value``). Replays need state and are checked by :class:`ReplayGuard`. Without a
+key a tag, if present, is not checked (there is nothing to check it with).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import hmac
-import json
-import math
+import struct
 import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from links.mesh.body import decode_body, encode_body
 from links.mesh.errors import Reason, WireError
-from links.mesh.keys import KINDS, MissionKeys, validate_mission
+from links.mesh.keys import MissionKeys, validate_mission
 
-WIRE_VERSION = 1
-MAX_MESSAGE_BYTES = 1 << 20
+WIRE_VERSION = 2
+MAGIC = b"PX"
+MAX_MESSAGE_BYTES = 64 * 1024
+"""Default cap of a message: the state message of the 19-UAV scenarios is a few kB."""
 VECTOR_KINDS: frozenset[str] = frozenset({"state"})
 """Kinds whose body must carry the decision vector ``x``."""
+KIND_CODES: dict[str, int] = {"state": 1, "status": 2, "info": 3, "beat": 4}
+_KIND_NAMES = {v: k for k, v in KIND_CODES.items()}
+FLAG_TAGGED = 1
+HEADER = struct.Struct(">2sBBBx8sIIIQI")
+TAG_BYTES = 32
+_U32 = (1 << 32) - 1
+_U64 = (1 << 64) - 1
 
-_REQUIRED = frozenset({"v", "mission", "sender", "kind", "round", "seq", "body"})
-_ALLOWED = _REQUIRED | {"tag"}
-_TAG_LEN = 64  # hex digits of a SHA-256 digest
+
+@functools.lru_cache(maxsize=64)
+def mission_digest(mission: str) -> bytes:
+    """The 8 header bytes that name a mission."""
+    return hashlib.sha256(mission.encode("ascii")).digest()[:8]
 
 
 @dataclass(frozen=True, slots=True)
 class Envelope:
     """One validated message. ``body`` is a plain dict: treat it as read-only.
 
-    For kind ``state``, ``body["x"]`` is a list of ``float`` of the
-    configured dimension (ints on the wire are converted).
+    For kind ``state``, ``body["x"]`` is a list of ``float`` of the configured
+    dimension. ``raw`` is the message as received (or sent).
     """
 
     mission: str
@@ -78,24 +84,14 @@ class Envelope:
     seq: int
     body: dict[str, Any]
     v: int = WIRE_VERSION
-    tag: str | None = None
+    tag: bytes | None = None
+    epoch: int = 0
+    raw: bytes = field(default=b"", repr=False, compare=False)
 
     @property
     def x(self) -> list[float]:
         """The decision vector of a ``state`` message."""
         return self.body["x"]
-
-    def fields(self) -> dict[str, Any]:
-        """The signed fields (everything but ``tag``) as a dict."""
-        return {
-            "v": self.v,
-            "mission": self.mission,
-            "sender": self.sender,
-            "kind": self.kind,
-            "round": self.round,
-            "seq": self.seq,
-            "body": self.body,
-        }
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,28 +104,42 @@ class WireSpec:
         dim: length of ``body.x`` for ``state``; ``None`` accepts any length ≥ 1.
         key: the pre-shared mission key; when set, every message must carry a valid tag
             and replays are rejected.
+        max_bytes: messages longer than this are dropped at the header.
     """
 
     mission: str
     members: frozenset[int]
     dim: int | None = None
     key: bytes | None = field(default=None, repr=False)
+    max_bytes: int = MAX_MESSAGE_BYTES
 
     def __post_init__(self) -> None:
         validate_mission(self.mission)
         object.__setattr__(self, "members", frozenset(self.members))
 
 
-def canonical(fields: Mapping[str, Any]) -> bytes:
-    """The canonical encoding of ``fields`` (sorted keys, compact, ASCII, no NaN)."""
-    return json.dumps(
-        fields, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False
-    ).encode("ascii")
-
-
-def compute_tag(key: bytes, fields: Mapping[str, Any]) -> str:
-    """HMAC-SHA256 of :func:`canonical` ``(fields)`` under ``key``, as lowercase hex."""
-    return hmac.new(key, canonical(fields), hashlib.sha256).hexdigest()
+def frame(
+    *,
+    mission: str,
+    sender: int,
+    kind: str | int,
+    round: int,
+    seq: int,
+    body: bytes,
+    key: bytes | None = None,
+    epoch: int = 0,
+    version: int = WIRE_VERSION,
+) -> bytes:
+    """Header, body bytes and (with ``key``) tag: the raw message. Tests use it to build
+    messages no honest sender would (another version, any kind code)."""
+    code = KIND_CODES[kind] if isinstance(kind, str) else kind
+    flags = FLAG_TAGGED if key is not None else 0
+    head = HEADER.pack(
+        MAGIC, version, code, flags, mission_digest(mission), sender, epoch, round, seq, len(body)
+    )
+    if key is None:
+        return head + body
+    return head + body + hmac.new(key, head + body, hashlib.sha256).digest()
 
 
 def seal(
@@ -141,15 +151,20 @@ def seal(
     seq: int,
     body: Mapping[str, Any],
     key: bytes | None = None,
+    epoch: int = 0,
 ) -> tuple[Envelope, bytes]:
     """Build an envelope and its wire bytes; sign it if ``key`` is given.
 
     Raises:
         WireError: ``bad_value`` if the body holds a non-finite number or something JSON
-            cannot encode, ``garbage`` for an unknown kind.
+            cannot encode, or a header field is out of range; ``garbage`` for an unknown
+            kind or a reserved body key.
     """
-    if kind not in KINDS:
+    if kind not in KIND_CODES:
         raise WireError(Reason.GARBAGE, f"unknown kind {kind!r}")
+    in_range = 0 <= sender <= _U32 and 0 <= epoch <= _U32 and 0 <= round <= _U32
+    if not (in_range and 0 <= seq <= _U64):
+        raise WireError(Reason.BAD_VALUE, "sender, epoch, round or seq out of range")
     body_dict = dict(body)
     if kind in VECTOR_KINDS:
         x = body_dict.get("x")
@@ -159,182 +174,115 @@ def seal(
             body_dict["x"] = [float(v) for v in x]  # type: ignore[union-attr]
         except (TypeError, ValueError, OverflowError) as exc:
             raise WireError(Reason.BAD_VALUE, f"x: {exc}") from None
-    env = Envelope(mission, sender, kind, round, seq, body_dict)
-    fields_ = env.fields()
-    try:
-        text = canonical(fields_)
-    except (ValueError, TypeError) as exc:
-        raise WireError(Reason.BAD_VALUE, f"body cannot be encoded: {exc}") from exc
-    if key is None:
-        return env, text
-    tag = hmac.new(key, text, hashlib.sha256).hexdigest()
-    env = Envelope(mission, sender, kind, round, seq, body_dict, tag=tag)
-    return env, canonical({**fields_, "tag": tag})
-
-
-class _NonFiniteError(Exception):
-    pass
-
-
-def _reject_constant(name: str) -> Any:
-    raise _NonFiniteError(name)
-
-
-def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    out = dict(pairs)
-    if len(out) != len(pairs):
-        raise WireError(Reason.GARBAGE, "duplicate key in a JSON object")
-    return out
-
-
-def _all_finite(value: Any) -> bool:
-    if isinstance(value, float):
-        return math.isfinite(value)
-    if isinstance(value, dict):
-        return all(_all_finite(v) for v in value.values())
-    if isinstance(value, list):
-        return all(_all_finite(v) for v in value)
-    return True
-
-
-def _is_int(value: Any) -> bool:
-    return type(value) is int
+        if not body_dict["x"]:
+            raise WireError(Reason.BAD_VALUE, "x is empty")
+    payload = frame(
+        mission=mission,
+        sender=sender,
+        kind=kind,
+        round=round,
+        seq=seq,
+        body=encode_body(body_dict),
+        key=key,
+        epoch=epoch,
+    )
+    tag = payload[-TAG_BYTES:] if key is not None else None
+    end = len(payload) - (TAG_BYTES if tag else 0)
+    decoded = decode_body(memoryview(payload)[HEADER.size : end])  # what receivers get
+    env = Envelope(mission, sender, kind, round, seq, decoded, tag=tag, epoch=epoch, raw=payload)
+    return env, payload
 
 
 def decode(payload: bytes, spec: WireSpec, *, key_expr: str | None = None) -> Envelope:
-    """Parse and validate one message; see the module docstring for the checks.
+    """Check and decode one message; see the module docstring for the checks.
 
     Args:
         payload: the bytes received.
-        spec: what is expected (mission, members, dimension, key).
+        spec: what is expected (mission, members, dimension, key, size cap).
         key_expr: the key expression the message arrived on, if any; it must agree
-            with the envelope's ``kind`` and ``sender``.
+            with the header's kind and sender.
 
     Raises:
         WireError: with the reason of the first failed check.
     """
-    doc = _parse(payload)
-    _check_shape(doc)
-    _check_origin(doc, spec, key_expr)
-    sent_x = _check_values(doc, spec)
+    kind, sender, epoch, round_, seq, body_end, tagged = _check_header(payload, spec, key_expr)
+    tag = None
+    if tagged:
+        tag = payload[body_end:]
     if spec.key is not None:
-        _check_tag(doc, spec.key, sent_x)
+        if tag is None:
+            raise WireError(Reason.FORGED, "no tag but a mission key is configured")
+        want = hmac.new(spec.key, memoryview(payload)[:body_end], hashlib.sha256).digest()
+        if not hmac.compare_digest(want, tag):
+            raise WireError(Reason.FORGED, "tag does not match")
+    body = decode_body(memoryview(payload)[HEADER.size : body_end])
+    if kind in VECTOR_KINDS:
+        _check_vector(body, spec.dim)
     return Envelope(
-        doc["mission"],
-        doc["sender"],
-        doc["kind"],
-        doc["round"],
-        doc["seq"],
-        doc["body"],
-        v=WIRE_VERSION,
-        tag=doc.get("tag"),
+        spec.mission, sender, kind, round_, seq, body, tag=tag, epoch=epoch, raw=bytes(payload)
     )
 
 
-def _parse(payload: bytes) -> dict[str, Any]:
-    """Size, UTF-8, JSON syntax, duplicate keys, non-finite literals, an object."""
-    if len(payload) > MAX_MESSAGE_BYTES:
-        raise WireError(Reason.GARBAGE, f"{len(payload)} bytes > {MAX_MESSAGE_BYTES}")
-    try:
-        doc = json.loads(
-            payload.decode("utf-8"),
-            parse_constant=_reject_constant,
-            object_pairs_hook=_no_duplicates,
-        )
-    except _NonFiniteError as exc:
-        raise WireError(Reason.BAD_VALUE, f"non-finite literal {exc}") from None
-    except (ValueError, RecursionError) as exc:  # bad UTF-8, bad JSON, too many digits
-        raise WireError(Reason.GARBAGE, f"not JSON: {type(exc).__name__}") from None
-    if not isinstance(doc, dict):
-        raise WireError(Reason.GARBAGE, f"not a JSON object but {type(doc).__name__}")
-    return doc
-
-
-def _check_shape(doc: dict[str, Any]) -> None:
-    """The version, then the fields present and of their types."""
-    if "v" not in doc:
-        raise WireError(Reason.GARBAGE, "no version field 'v'")
-    if not _is_int(doc["v"]) or doc["v"] != WIRE_VERSION:
-        raise WireError(Reason.WRONG_VERSION, f"v={doc['v']!r}, expected {WIRE_VERSION}")
-    keys = doc.keys()
-    if missing := _REQUIRED - keys:
-        raise WireError(Reason.GARBAGE, f"missing fields {sorted(missing)}")
-    if unknown := keys - _ALLOWED:
-        raise WireError(Reason.GARBAGE, f"unknown fields {sorted(unknown)}")
-    tag = doc.get("tag")
-    if not isinstance(doc["mission"], str):
-        raise WireError(Reason.GARBAGE, "mission is not a string")
-    if not all(_is_int(doc[k]) for k in ("sender", "round", "seq")):
-        raise WireError(Reason.GARBAGE, "sender, round and seq must be integers")
-    if doc["kind"] not in KINDS:
-        raise WireError(Reason.GARBAGE, f"unknown kind {doc['kind']!r}")
-    if not isinstance(doc["body"], dict):
-        raise WireError(Reason.GARBAGE, "body is not an object")
-    if tag is not None and not (isinstance(tag, str) and len(tag) == _TAG_LEN):
-        raise WireError(Reason.GARBAGE, "tag is not 64 hex digits")
-
-
-def _check_origin(doc: dict[str, Any], spec: WireSpec, key_expr: str | None) -> None:
-    """The mission, a member as sender, and a key expression that agrees."""
-    mission, sender, kind = doc["mission"], doc["sender"], doc["kind"]
-    if mission != spec.mission:
-        raise WireError(Reason.WRONG_MISSION, f"mission {mission!r}, expected {spec.mission!r}")
+def _check_header(
+    payload: bytes, spec: WireSpec, key_expr: str | None
+) -> tuple[str, int, int, int, int, int, bool]:
+    """Size, magic, version, kind, mission, sender, key expression, length."""
+    n = len(payload)
+    if n > spec.max_bytes:
+        raise WireError(Reason.OVERSIZED, f"{n} bytes > {spec.max_bytes}")
+    if n < HEADER.size:
+        raise WireError(Reason.GARBAGE, f"{n} bytes, shorter than a header")
+    magic, version, code, flags, digest, sender, epoch, round_, seq, length = HEADER.unpack_from(
+        payload
+    )
+    if magic != MAGIC:
+        raise WireError(Reason.GARBAGE, "not a parallax message (magic)")
+    if version != WIRE_VERSION:
+        raise WireError(Reason.WRONG_VERSION, f"version {version}, expected {WIRE_VERSION}")
+    kind = _KIND_NAMES.get(code)
+    if kind is None or flags & ~FLAG_TAGGED:
+        raise WireError(Reason.GARBAGE, f"unknown kind {code} or flags {flags}")
+    if digest != mission_digest(spec.mission):
+        raise WireError(Reason.WRONG_MISSION, f"not mission {spec.mission!r}")
     if sender not in spec.members:
         raise WireError(Reason.NON_MEMBER, f"sender {sender} is not a member")
-    if key_expr is None:
-        return
-    try:
-        key_kind, key_sender = MissionKeys(spec.mission).parse(key_expr)
-    except ValueError as exc:
-        raise WireError(Reason.GARBAGE, str(exc)) from None
-    if (key_kind, key_sender) != (kind, sender):
-        raise WireError(
-            Reason.GARBAGE, f"key says {key_kind}/{key_sender}, envelope says {kind}/{sender}"
-        )
+    if key_expr is not None:
+        try:
+            key_kind, key_sender = MissionKeys(spec.mission).parse(key_expr)
+        except ValueError as exc:
+            raise WireError(Reason.GARBAGE, str(exc)) from None
+        if (key_kind, key_sender) != (kind, sender):
+            raise WireError(
+                Reason.GARBAGE, f"key says {key_kind}/{key_sender}, header says {kind}/{sender}"
+            )
+    tagged = bool(flags & FLAG_TAGGED)
+    body_end = HEADER.size + length
+    if body_end + (TAG_BYTES if tagged else 0) != n:
+        raise WireError(Reason.GARBAGE, f"length {length} does not add up to {n} bytes")
+    return kind, sender, epoch, round_, seq, body_end, tagged
 
 
-def _check_values(doc: dict[str, Any], spec: WireSpec) -> list[Any] | None:
-    """Non-negative round and seq, finite numbers, ``body.x`` of ``spec.dim`` numbers.
-
-    Converts ``body["x"]`` to floats in place; returns ``x`` as it was sent (None for
-    kinds without a vector), which is what the tag covers.
-    """
-    body = doc["body"]
-    if doc["round"] < 0 or doc["seq"] < 0:
-        raise WireError(Reason.BAD_VALUE, f"negative round {doc['round']} or seq {doc['seq']}")
-    if not _all_finite(body):
-        raise WireError(Reason.BAD_VALUE, "non-finite number in body")
-    if doc["kind"] not in VECTOR_KINDS:
-        return None
+def _check_vector(body: dict[str, Any], dim: int | None) -> None:
+    """``body.x``: a list of ``dim`` finite numbers (ints converted to floats)."""
     x = body.get("x")
-    if not isinstance(x, list) or not all(isinstance(v, float) or _is_int(v) for v in x):
+    if not isinstance(x, list) or not all(
+        isinstance(v, float) or type(v) is int for v in x
+    ):
         raise WireError(Reason.BAD_VALUE, "body.x is not a list of numbers")
-    if (spec.dim is None and not x) or (spec.dim is not None and len(x) != spec.dim):
-        raise WireError(Reason.BAD_VALUE, f"body.x has {len(x)} values, expected {spec.dim}")
+    if (dim is None and not x) or (dim is not None and len(x) != dim):
+        raise WireError(Reason.BAD_VALUE, f"body.x has {len(x)} values, expected {dim}")
     try:
         body["x"] = [float(v) for v in x]
-    except OverflowError:  # an int beyond the float range
+    except OverflowError:
         raise WireError(Reason.BAD_VALUE, "number out of float range in body.x") from None
-    return x
-
-
-def _check_tag(doc: dict[str, Any], key: bytes, sent_x: list[Any] | None) -> None:
-    """The HMAC tag over what the sender signed: its numbers, not our floats."""
-    tag = doc.get("tag")
-    if tag is None:
-        raise WireError(Reason.FORGED, "no tag but a mission key is configured")
-    fields_ = {k: v for k, v in doc.items() if k != "tag"}
-    if sent_x is not None:
-        fields_["body"] = {**doc["body"], "x": sent_x}
-    if not hmac.compare_digest(compute_tag(key, fields_), tag):
-        raise WireError(Reason.FORGED, "tag does not match")
 
 
 class ReplayGuard:
     """Remembers the last accepted ``seq`` per ``(sender, kind)``; thread-safe.
 
     Kinds are tracked separately because a query reply (``info``) may overtake a put on
-    the way; within one kind Zenoh delivers a sender's messages in order.
+    the way; within one kind Zenoh delivers a sender's messages in order. Senders are
+    members (checked before), so the table stays small.
     """
 
     def __init__(self) -> None:

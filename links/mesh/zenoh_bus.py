@@ -158,8 +158,8 @@ class ZenohBus(Bus):
                 return
             try:
                 inbox.offer(sample.payload.to_bytes(), str(sample.key_expr))
-            except Exception:  # never raise into Zenoh's thread; offer() should not raise
-                log.exception("dropping a sample on %s", sample.key_expr)
+            except Exception as exc:  # never raise into Zenoh's thread (offer does not)
+                log.debug("dropping a sample: %s", type(exc).__name__)
 
         def on_alive(sample: zenoh.Sample) -> None:
             try:
