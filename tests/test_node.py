@@ -248,9 +248,10 @@ def test_garbage_forged_replayed_and_foreign_messages_are_counted_and_ignored(tm
 # -- membership ----------------------------------------------------------------------------
 
 
-def test_a_smaller_member_list_is_followed_and_the_node_left_out_fails_clearly(tmp_path):
-    """A member announces an epoch without UAV 6 (as if it had lost it): everyone else
-    follows and commits the simulation's plan of that epoch; UAV 6 stops with an error."""
+def test_a_smaller_member_list_while_its_member_is_still_heard_is_held_not_followed(tmp_path):
+    """Every other member announces an epoch without UAV 6 (as a compromised member or a
+    confused one could): UAV 6 still beats, nobody has found it silent and no majority
+    plans without it, so nobody follows; everyone commits the clean plan of all six."""
     scenario = load_scenario(SCENARIOS / "paper-exp1.toml")
     left_out = 6
     members = sorted(i for i in scenario.uav_ids if i != left_out)
@@ -266,9 +267,36 @@ def test_a_smaller_member_list_is_followed_and_the_node_left_out_fails_clearly(t
             bus.publish("state", 0, StateMessage(msg, epoch.members).to_body())
 
     form = Formation(scenario, tmp_path, key=KEY, round_period_s=0.02)
+    form.run(until=lambda f: f.all_phase("committed"), script=announce)
+    expected = run_scenario(scenario, record=False).result
+    assert expected.x is not None
+    neighbours = build_schedule(scenario).neighbours
+    for uid in form.ids:
+        plan = form.plan(uid)
+        assert _x(plan) == _as_floats(expected.x), uid
+        assert plan["members"] == list(form.ids) and plan["epoch"] == 0
+        heard = len([j for j in neighbours(uid) if j != left_out])
+        assert form.status(uid).rejected["unconfirmed_epoch"] == heard, uid
+    assert form.exit_codes == dict.fromkeys(form.ids, EXIT_OK)
+
+
+def test_a_member_nobody_hears_is_planned_without_and_told_so_by_the_majority(tmp_path):
+    """UAV 6's sending side fails (it still hears the others): they find it silent and
+    re-plan without it; UAV 6 sees a majority plan without it and stops with one line."""
+    scenario = load_scenario(SCENARIOS / "paper-exp1.toml")
+    left_out = 6
+    members = sorted(i for i in scenario.uav_ids if i != left_out)
+
+    async def cut(f: Formation) -> None:
+        await f.until(lambda f: all(f.status(i).round >= 3 for i in f.ids))
+        assert f.network is not None
+        for j in members:
+            f.network.set_loss(left_out, j, 1.0)
+
+    form = Formation(scenario, tmp_path, key=KEY, round_period_s=0.05, peer_timeout_s=1.5)
     form.run(
         until=lambda f: f.all_phase("committed", ids=members) and f.all_phase("failed", ids=[6]),
-        script=announce,
+        script=cut,
     )
     expected = _epoch_run(scenario, members, 1)
     assert expected.x is not None
@@ -276,7 +304,6 @@ def test_a_smaller_member_list_is_followed_and_the_node_left_out_fails_clearly(t
         plan = form.plan(uid)
         assert _x(plan) == _as_floats(expected.x), uid
         assert plan["members"] == members and plan["epoch"] == 1
-        assert form.status(uid).commit_round == expected.states[uid].agreement.commit_round
     st = form.status(left_out)
     assert st.error == f"UAV {left_out} was left out of the formation by its peers"
     assert not (form.state_dir / f"{scenario.name}-uav{left_out}-plan.json").exists()

@@ -235,9 +235,7 @@ class Inbox:
             merged = list(heapq.merge(*self._queues.values(), key=lambda e: e[0]))
             self._queues.clear()
         else:
-            merged = heapq.nsmallest(
-                n, itertools.chain(*self._queues.values()), key=lambda e: e[0]
-            )
+            merged = heapq.nsmallest(n, itertools.chain(*self._queues.values()), key=lambda e: e[0])
             for _, env in merged:
                 self._queues[env.sender].popleft()
         self._queued -= n

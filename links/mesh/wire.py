@@ -265,9 +265,7 @@ def _check_header(
 def _check_vector(body: dict[str, Any], dim: int | None) -> None:
     """``body.x``: a list of ``dim`` finite numbers (ints converted to floats)."""
     x = body.get("x")
-    if not isinstance(x, list) or not all(
-        isinstance(v, float) or type(v) is int for v in x
-    ):
+    if not isinstance(x, list) or not all(isinstance(v, float) or type(v) is int for v in x):
         raise WireError(Reason.BAD_VALUE, "body.x is not a list of numbers")
     if (dim is None and not x) or (dim is not None and len(x) != dim):
         raise WireError(Reason.BAD_VALUE, f"body.x has {len(x)} values, expected {dim}")

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+from collections import deque
 from collections.abc import Callable
 from enum import Enum
 from typing import Any
@@ -38,6 +39,8 @@ log = logging.getLogger("parallax.node")
 
 RECEIVE_SLICE_S = 0.05
 """Longest single wait for messages (the stop event is looked at in between)."""
+HELD_MESSAGES = 256
+"""Most messages of a smaller, not yet confirmed epoch kept for when it is confirmed."""
 
 
 class Outcome(Enum):
@@ -57,6 +60,8 @@ class EpochRunner:
         epoch: the epoch being run (or last run).
         last_x: this node's copy and target estimate after its last step.
         malformed, stale_epoch: state messages refused by the node (counted in status).
+        unconfirmed_epoch: state messages of a smaller member list that this node could
+            not (yet) confirm: held, and followed only once their lost members are.
     """
 
     def __init__(
@@ -83,14 +88,18 @@ class EpochRunner:
         self.last_x: tuple[np.ndarray, np.ndarray] | None = None
         self.malformed = 0
         self.stale_epoch = 0
+        self.unconfirmed_epoch = 0
         self._carry: list[Envelope] = []
-        self._last_heard: dict[int, float] = {}
+        self._held: deque[Envelope] = deque(maxlen=HELD_MESSAGES)
+        self._views: dict[int, tuple[int, ...]] = {}
+        self._since = 0.0
 
     def rejections(self) -> dict[str, int]:
         """The mesh's rejections and the node's own."""
         out = dict(self.bus.rejections())
         out["malformed_body"] = self.malformed
         out["stale_epoch"] = self.stale_epoch
+        out["unconfirmed_epoch"] = self.unconfirmed_epoch
         return out
 
     def global_cost(self) -> float | None:
@@ -119,6 +128,7 @@ class EpochRunner:
             if outcome is not None:
                 return outcome
             if self._lose_silent(epoch, book):
+                self._carry = list(self._held)
                 return Outcome.REPLAN
             left = self.options.round_period_s - (self.clock() - started)
             if left > 0:
@@ -149,8 +159,9 @@ class EpochRunner:
         self.links.follow(epoch.schedule)
         neighbours = [j for j in epoch.schedule.neighbours(me) if j in epoch.members]
         self.bus.listen_to(neighbours, LISTENED_KINDS)  # new neighbours after a re-plan
-        now = self.clock()
-        self._last_heard = {j: now for j in epoch.members}
+        self._since = self.clock()
+        self._held.clear()
+        self._views = {}
         return RoundBook(me, neighbours, epoch.schedule)
 
     async def _gather(self, epoch: Epoch, book: RoundBook, t: int) -> Outcome | None:
@@ -164,22 +175,23 @@ class EpochRunner:
                 return None
             envs = await self.bus.areceive(min(left, RECEIVE_SLICE_S))
             outcome = self._absorb(envs, epoch, book)
+            if outcome is None and self._held and self._lose_silent(epoch, book):
+                self._carry = list(self._held)  # the smaller epoch held is confirmed now
+                outcome = Outcome.REPLAN
             if outcome is not None:
                 return outcome
         return None
 
     def _absorb(self, envs: list[Envelope], epoch: Epoch, book: RoundBook) -> Outcome | None:
         """File received envelopes; return REPLAN/EXCLUDED on a membership change."""
-        now = self.clock()
         for k, env in enumerate(envs):
-            if env.sender in self._last_heard:
-                self._last_heard[env.sender] = now
             if env.kind == "status":
                 _note_status(book, env.sender, env.body, epoch)
             elif env.kind == "state":
                 outcome = self._state(env, epoch, book)
                 if outcome is not None:
-                    self._carry = list(envs[k:])  # the new epoch's first messages
+                    rest = envs[k + 1 :] if outcome is Outcome.REPLAN else envs[k:]
+                    self._carry = [*self._held, *rest]  # the new epoch's first messages
                     return outcome
         return None
 
@@ -190,11 +202,19 @@ class EpochRunner:
             self.malformed += 1
             return None
         verdict = self.membership.judge(sm.epoch, epoch.members)
+        if verdict is not Verdict.SAME:
+            self._views[env.sender] = sm.epoch
         if verdict is Verdict.EXCLUDED:
-            return Outcome.EXCLUDED
-        if verdict is Verdict.FOLLOW:  # they lost someone we have not yet
-            self.membership.follow(sm.epoch, env.sender)
-            return Outcome.REPLAN
+            if self.me in self.membership.reported_lost(epoch.members, self._all_views()):
+                return Outcome.EXCLUDED
+            self.unconfirmed_epoch += 1
+            return None
+        if verdict is Verdict.FOLLOW:  # they lost someone: follow once confirmed here too
+            self._held.append(env)
+            if self._lose_silent(epoch, book):
+                return Outcome.REPLAN
+            self.unconfirmed_epoch += 1
+            return None
         if verdict is Verdict.STALE:
             self.stale_epoch += 1
         elif len(sm.message.x) != epoch.problem.dim:
@@ -203,21 +223,36 @@ class EpochRunner:
             book.file(sm.message, final=sm.final)
         return None
 
+    def _all_views(self) -> dict[int, tuple[int, ...]]:
+        """Each member's member list: its latest heartbeat, or a later state message."""
+        views: dict[int, tuple[int, ...]] = {}
+        for sender, env in self.bus.latest("beat").items():
+            members = env.body.get("members")
+            if isinstance(members, list) and all(type(m) is int for m in members):
+                views[sender] = tuple(members)
+        views.update(self._views)
+        return views
+
     def _lose_silent(self, epoch: Epoch, book: RoundBook) -> bool:
-        """Drop the members lost by now; True if there were any."""
-        lost = self.membership.silent(
+        """Drop the members lost by now (silent here, or reported lost by a majority);
+        True if there were any."""
+        silent = self.membership.silent(
             epoch.members,
             self.bus.alive(),
-            self._last_heard,
+            self.bus.last_heard(),
             self.clock(),
             neighbours=book.neighbours,
             peer_timeout_s=self.options.peer_timeout_s,
             round_timeout_s=self.options.round_timeout_s,
+            since=self._since,
         )
+        reported = self.membership.reported_lost(epoch.members, self._all_views()) - {self.me}
+        lost = silent | reported
         if not lost:
             return False
         self.membership.lose(lost)
-        log.warning("UAV %d: lost members %s; re-planning", self.me, sorted(lost))
+        how = "silent" if not reported - silent else "reported lost by a majority"
+        log.warning("UAV %d: lost members %s (%s); re-planning", self.me, sorted(lost), how)
         return True
 
     def _report(self, epoch: Epoch, state: dsspa.NodeState, t: int) -> None:

@@ -1,11 +1,19 @@
 """Who is in the formation: joining, losing a member, following a peer's smaller epoch.
 
 An *epoch* is one planning attempt over a fixed member set; its number is the count of
-members lost, so every survivor numbers it the same. A member whose liveliness token is
-gone and that has been silent past the peer timeout is lost (a neighbour, whose messages
-the rounds wait for, past the shorter of the peer and round timeouts). A state message
-whose member list is a strict subset of this node's is followed at once (that peer lost
-someone first); one that leaves this node out excludes it; any other list is stale.
+members lost, so every survivor numbers it the same. Whether a member is alive is judged
+from its authentic messages alone (its signed heartbeats, ``beat``, arrive every status
+period even between rounds): a member this node has not heard from past the peer timeout
+is lost (a neighbour, whose messages the rounds wait for, or a member whose liveliness
+token is gone, past the shorter of the peer and round timeouts). A liveliness token is
+not signed, so its presence never keeps a member in; its absence only shortens the wait.
+
+A member list shrinks only by members this node has itself found silent, or that a
+majority of the epoch's members report lost (their heartbeats and state messages name
+their member lists). A state message whose member list is a strict subset of this node's
+is followed once each member it leaves out is so confirmed; until then it is held. One
+that leaves this node out excludes it only when a majority says so; any other list is
+stale.
 """
 
 from __future__ import annotations
@@ -57,15 +65,6 @@ class Membership:
             return Verdict.FOLLOW if self.me in theirs else Verdict.EXCLUDED
         return Verdict.STALE
 
-    def follow(self, theirs: Iterable[int], sender: int) -> None:
-        """Adopt a peer's smaller member list."""
-        theirs = set(theirs)
-        dropped = set(self.members) - theirs
-        self.lose(dropped)
-        log.warning(
-            "UAV %d: peer %d re-planned without %s; following", self.me, sender, sorted(dropped)
-        )
-
     def lose(self, lost: Iterable[int]) -> None:
         """Remove members from the formation."""
         lost = set(lost)
@@ -82,18 +81,40 @@ class Membership:
         neighbours: Iterable[int],
         peer_timeout_s: float,
         round_timeout_s: float,
+        since: float | None = None,
     ) -> set[int]:
-        """The members lost now: no liveliness, and silent past their timeout."""
+        """The members this node itself has not heard from past their timeout.
+
+        ``last_heard`` holds the times of authentic messages; silence counts from
+        ``since`` (the epoch's start, default ``now``) at the earliest, as every member
+        may be busy building the epoch. ``alive`` (liveliness tokens) only shortens the
+        wait for a member whose token is gone.
+        """
         near = set(neighbours)
         short = min(peer_timeout_s, round_timeout_s)
+        start = now if since is None else since
 
         def limit(j: int) -> float:
-            return short if j in near else peer_timeout_s
+            return short if j in near or j not in alive else peer_timeout_s
 
         return {
             j
             for j in members
-            if j != self.me and j not in alive and now - last_heard.get(j, now) > limit(j)
+            if j != self.me and now - max(last_heard.get(j, start), start) > limit(j)
+        }
+
+    @staticmethod
+    def reported_lost(members: tuple[int, ...], views: Mapping[int, Iterable[int]]) -> set[int]:
+        """Members that more than half of ``members`` report lost.
+
+        ``views`` holds each member's own member list, as its latest heartbeat or state
+        message says; a member's view of itself does not count.
+        """
+        sets = {m: frozenset(v) for m, v in views.items() if m in members}
+        return {
+            j
+            for j in members
+            if sum(1 for m, v in sets.items() if m != j and j not in v) * 2 > len(members)
         }
 
 
@@ -104,17 +125,18 @@ async def join(
     clock: Callable[[], float],
     stop: asyncio.Event,
 ) -> bool:
-    """Wait until every peer's liveliness is seen; False if stopped first.
+    """Wait until an authentic message of every peer has arrived; False if stopped first.
 
     Raises:
         PlannerError: some peers did not join within ``timeout_s``.
     """
     deadline = clock() + timeout_s
     while not stop.is_set():
-        if peers <= bus.alive():
+        heard = set(bus.last_heard())
+        if peers <= heard:
             return True
         if clock() > deadline:
-            missing = sorted(peers - bus.alive())
+            missing = sorted(peers - heard)
             raise PlannerError(f"members {missing} did not join within {timeout_s} s")
         await pause(stop, JOIN_POLL_S)
     return False

@@ -8,6 +8,9 @@ are the ones the in-process simulation uses. The body of a ``state`` message is
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
+
 from links.mesh.bus import Bus, MeshConfig
 from planner.assemble import Epoch
 from planner.core import dsspa, graphs
@@ -42,8 +45,14 @@ class ScheduleLinks:
         return schedule.delivers(sender, receiver, round)
 
 
-def mesh_config(scenario: Scenario, options: NodeOptions, links: ScheduleLinks) -> MeshConfig:
-    """The node's mesh configuration: every UAV a member, its neighbours heard."""
+def mesh_config(
+    scenario: Scenario,
+    options: NodeOptions,
+    links: ScheduleLinks,
+    clock: Callable[[], float] = time.monotonic,
+) -> MeshConfig:
+    """The node's mesh configuration: every UAV a member, its neighbours heard; liveness
+    on the node's clock."""
     me = options.node_id
     return MeshConfig(
         mission=scenario.name,
@@ -53,6 +62,7 @@ def mesh_config(scenario: Scenario, options: NodeOptions, links: ScheduleLinks) 
         link_model=links,
         vector_from=frozenset(links.schedule.neighbours(me)),
         filter_kinds=LISTENED_KINDS,
+        clock=clock,
     )
 
 
@@ -60,6 +70,7 @@ def publish_state(
     bus: Bus, status: NodeStatus, epoch: Epoch, msg: dsspa.Message, *, final: bool = False
 ) -> None:
     """Send a round's message in its epoch, and count it."""
-    env = bus.publish("state", msg.round, StateMessage(msg, epoch.members, final).to_body())
+    body = StateMessage(msg, epoch.members, final).to_body()
+    env = bus.publish("state", msg.round, body, epoch=epoch.number)
     status.messages_sent += 1
     status.bytes_sent += body_size(env.body)

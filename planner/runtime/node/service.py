@@ -163,7 +163,7 @@ class Node:
             self.scenario, seed=self.options.seed, drop_probability=self.options.link_loss
         )
         links = ScheduleLinks(schedule)
-        config = mesh_config(self.scenario, self.options, links)
+        config = mesh_config(self.scenario, self.options, links, self._clock)
         self.bus = bus = await asyncio.to_thread(self._bus_factory, config)
         bus.set_info(self._info())
         self.runner = EpochRunner(
@@ -190,7 +190,8 @@ class Node:
         """
         assert self.runner is not None
         while not self._stop.is_set():
-            epoch = build_epoch(
+            epoch = await asyncio.to_thread(  # heartbeats go on meanwhile
+                build_epoch,
                 self.scenario,
                 self.membership.members,
                 self.membership.epoch_number,

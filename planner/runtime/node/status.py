@@ -110,13 +110,29 @@ class StatusPublisher:
         self._number = 0
 
     def send(self, bus: Bus, info: dict[str, Any] | None = None) -> None:
-        """One status message (and the info answer, if given); mesh errors are ignored."""
+        """One status message and one heartbeat (and the info answer, if given); mesh
+        errors are ignored.
+
+        The heartbeat (kind ``beat``) goes to every member, not only the neighbours: it
+        is how the others know this node is alive, and which members it plans with.
+        """
         body = self.status.body()
         self._number += 1
         with contextlib.suppress(MeshError):
             bus.publish("status", self._number, body)
+            bus.publish("beat", self._number, self.beat(), epoch=self.status.epoch)
             if info is not None:
                 bus.set_info({**info, "status": body})
+
+    def beat(self) -> dict[str, Any]:
+        """The heartbeat's body: this node's epoch, its members, and its commit."""
+        st = self.status
+        return {
+            "epoch": st.epoch,
+            "members": list(st.members),
+            "phase": st.phase,
+            "plan_digest": st.plan_digest,
+        }
 
     async def run(
         self,
