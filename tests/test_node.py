@@ -342,6 +342,36 @@ def test_a_stop_while_planning_ends_every_node_without_a_plan(tmp_path):
     assert not form.state_dir.exists() or not any(form.state_dir.iterdir())
 
 
+def test_a_stop_right_after_a_replan_stores_and_uploads_nothing(tmp_path):
+    """SIGTERM (request_stop) as the survivors start the epoch without a killed member:
+    no node stores a plan of either epoch, none uploads, all stop cleanly."""
+    scenario = load_scenario(SCENARIOS / "altitude-exp1.toml")
+    vehicles = {uid: _mock(uid, scenario) for uid in scenario.uav_ids}
+    victim = 3
+    survivors = [i for i in scenario.uav_ids if i != victim]
+
+    async def kill_then_stop(f: Formation) -> None:
+        await f.until(lambda f: all(f.status(i).round >= 3 for i in f.ids))
+        f.kill(victim)
+        await f.until(lambda f: any(f.status(i).epoch == 1 for i in survivors))
+        for uid in survivors:
+            f.nodes[uid].request_stop()
+
+    form = Formation(
+        scenario, tmp_path, vehicles=vehicles, round_period_s=0.05, peer_timeout_s=1.0
+    )
+    form.run(
+        until=lambda f: all(f.exit_codes.get(i) is not None for i in survivors),
+        script=kill_then_stop,
+    )
+    for uid in survivors:
+        st = form.status(uid)
+        assert st.phase == "stopped" and st.error is None and not st.committed, uid
+        assert form.exit_codes[uid] == EXIT_FAILED
+        assert form.vehicles[uid].autopilot.user_items == [], uid
+    assert not form.state_dir.exists() or not any(form.state_dir.iterdir())
+
+
 def test_round_pacing_sets_the_round_rate_and_never_changes_the_plan(tmp_path):
     scenario = load_scenario(SCENARIOS / "altitude-exp1.toml")
     period = 0.1

@@ -134,3 +134,48 @@ def test_unknown_node_id_is_refused(tmp_path):
     )
     assert proc.returncode == 2
     assert "--id: UAV 42 is not in the scenario" in proc.stderr
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        ["--allow-non-loopback"],
+        ["--allow-non-loopback", "--connect", "tcp/10.0.0.2:7447"],
+        ["--zenoh-config", "field.json5"],
+    ],
+    ids=str,
+)
+def test_beyond_loopback_a_node_needs_a_key_or_insecure(tmp_path, monkeypatch, extra):
+    monkeypatch.delenv("PARALLAX_MISSION_KEY", raising=False)
+    base = ["--scenario", str(SCENARIO), "--id", "1", *extra]
+    with pytest.raises(ScenarioError) as err:
+        options_from_args(_args(*base))
+    assert err.value.field == "--key-file" and "--insecure" in str(err.value)
+    _, opts = options_from_args(_args(*base, "--insecure"))
+    assert opts.key is None
+    key = tmp_path / "mission.key"
+    key.write_text("cd" * 32)
+    _, opts = options_from_args(_args(*base, "--key-file", str(key)))
+    assert opts.key == bytes.fromhex("cd" * 32)
+
+
+def test_on_loopback_a_node_runs_without_a_key():
+    _, opts = options_from_args(
+        _args("--scenario", str(SCENARIO), "--id", "1", "--connect", "tcp/127.0.0.1:7447")
+    )
+    assert opts.key is None
+
+
+def test_the_refusal_is_one_line_and_exit_2(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "PARALLAX_MISSION_KEY"}
+    cmd = [sys.executable, "-m", "planner.cli", "node", "--scenario", str(SCENARIO), "--id", "1"]
+    got = subprocess.run(
+        [*cmd, "--allow-non-loopback"], check=False, capture_output=True, text=True, env=env
+    )
+    assert got.returncode == 2
+    lines = got.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--insecure" in lines[0], got.stderr

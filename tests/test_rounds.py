@@ -130,15 +130,47 @@ def test_membership_verdicts():
     assert m.judge((1, 2, 4, 5), ours) is Verdict.EXCLUDED
     assert m.judge((1, 2, 3, 4, 5, 6), ours) is Verdict.STALE  # an older, larger epoch
     assert m.judge((5, 4, 3, 2, 1), ours) is Verdict.STALE  # not the sorted list
-    m.follow((1, 2, 3, 5), sender=1)
+    m.lose({4})
     assert m.members == (1, 2, 3, 5) and m.lost == {4} and m.epoch_number == 1
 
 
-def test_a_member_is_lost_without_liveliness_after_its_timeout():
-    m = Membership(1, [1, 2, 3, 4])
-    heard = {2: 10.0, 3: 10.0, 4: 10.0}
+def test_a_member_is_lost_when_silent_past_its_timeout_whatever_its_liveliness():
+    m = Membership(1, [1, 2, 3, 4, 5])
+    heard = {2: 10.0, 3: 10.0, 4: 10.0, 5: 13.0}
     kw = {"neighbours": [2], "peer_timeout_s": 3.0, "round_timeout_s": 1.0}
-    # 2 is a neighbour (the shorter timeout), 3 is not; 4 is still alive
-    assert m.silent(m.members, frozenset({4}), heard, 11.5, **kw) == {2}
-    assert m.silent(m.members, frozenset({4}), heard, 13.5, **kw) == {2, 3}
-    assert m.silent(m.members, frozenset({2, 3, 4}), heard, 99.0, **kw) == set()
+    tokens = frozenset({2, 3, 5})  # 4's liveliness token is gone
+    # 2 is a neighbour (the shorter timeout), 3 is not; 4 lost its token (shorter too)
+    assert m.silent(m.members, tokens, heard, 10.5, **kw) == set()
+    assert m.silent(m.members, tokens, heard, 11.5, **kw) == {2, 4}
+    assert m.silent(m.members, tokens, heard, 13.5, **kw) == {2, 3, 4}
+    # a token never keeps a silent member in; 5 was heard recently
+    assert m.silent(m.members, frozenset({2, 3, 4, 5}), heard, 99.0, **kw) == {2, 3, 4, 5}
+    assert 5 not in m.silent(m.members, frozenset(), heard, 13.9, **kw)
+    # silence counts from the epoch's start at the earliest (everyone was building it)
+    assert m.silent(m.members, tokens, heard, 13.5, since=13.0, **kw) == set()
+    assert m.silent(m.members, tokens, {}, 5.0, since=0.0, **kw) == {2, 3, 4, 5}
+
+
+def test_a_member_is_reported_lost_only_by_a_majority():
+    members = (1, 2, 3, 4, 5)
+    full, without_5 = members, (1, 2, 3, 4)
+    assert Membership.reported_lost(members, {1: without_5}) == set()  # one member alone
+    assert Membership.reported_lost(members, {1: without_5, 2: without_5}) == set()
+    views = {1: without_5, 2: without_5, 3: without_5, 4: full}
+    assert Membership.reported_lost(members, views) == {5}
+    # its own view and views of non-members do not count
+    views = {1: without_5, 2: without_5, 5: (1,), 9: (1,), 77: without_5}
+    assert Membership.reported_lost(members, views) == set()
+
+
+def test_messages_stamped_far_ahead_are_dropped_and_counted_so_the_book_stays_small(schedule):
+    from planner.runtime.rounds import FUTURE_WINDOW
+
+    book = RoundBook(1, schedule.neighbours(1), schedule)
+    book.begin(5)
+    j = schedule.neighbours(1)[0]
+    for r in range(20_000):
+        book.file(_msg(j, r))
+    assert book.too_early == 20_000 - (5 + FUTURE_WINDOW + 1)
+    assert len(book._pending) == 5 + FUTURE_WINDOW + 1
+    assert [m.round for m in book.inbox(6)] == [5]  # the newest before round 6

@@ -85,6 +85,8 @@ def test_swarm_experiment_3_verifies_every_mission(tmp_path):
     assert doc["traffic"]["bytes_per_node_per_round"] > 0
     assert _children_of_logs(workdir) == 38  # 19 nodes and 19 mock vehicles were started
     assert "every mission verified" in proc.stdout
+    key = workdir / "mission.key"  # signed by default, with a key of this run's own
+    assert len(bytes.fromhex(key.read_text())) == 32 and key.stat().st_mode & 0o077 == 0
     # every node stored the same plan, and it is the one reported
     for uid in range(1, 20):
         stored = json.loads((workdir / "state" / f"paper-exp3-uav{uid}-plan.json").read_text())

@@ -103,3 +103,17 @@ def test_no_status_at_all_is_a_failure_without_timings(tmp_path):
     assert res.timings["joined_to_committed_s"] is None
     assert res.traffic["messages_per_node_per_round"] is None
     assert res.timings["commit_rounds"] == -1
+
+
+def test_every_demo_run_gets_a_fresh_mission_key_unless_insecure(tmp_path):
+    from planner.apps.swarm import _launch
+
+    path = SCENARIOS / "paper-exp1.toml"
+    runs = [_launch(path, SwarmOptions(workdir=tmp_path / f"r{k}")) for k in range(2)]
+    keys = [r.key for r in runs]
+    assert all(k is not None and len(k) == 32 for k in keys) and keys[0] != keys[1]
+    for r in runs:
+        assert r.key_file is not None and bytes.fromhex(r.key_file.read_text()) == r.key
+        assert r.key_file.stat().st_mode & 0o077 == 0
+    bare = _launch(path, SwarmOptions(workdir=tmp_path / "bare", insecure=True))
+    assert bare.key is None and bare.key_file is None

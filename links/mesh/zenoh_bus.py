@@ -20,10 +20,8 @@ from a callback with a message built in memory, which is the pattern Zenoh inten
 
 from __future__ import annotations
 
-import ipaddress
 import json
 import logging
-import re
 import threading
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -31,6 +29,8 @@ from pathlib import Path
 import zenoh
 
 from links.mesh.bus import Bus, MeshConfig
+from links.mesh.endpoints import ENDPOINT_RE as _ENDPOINT_RE
+from links.mesh.endpoints import is_loopback_endpoint
 from links.mesh.errors import MeshConfigError, MeshError
 from links.mesh.keys import PUBLISHED_KINDS
 from links.mesh.wire import VECTOR_KINDS
@@ -38,24 +38,6 @@ from links.mesh.wire import VECTOR_KINDS
 log = logging.getLogger(__name__)
 
 LOOPBACK_LISTEN = "tcp/127.0.0.1:0"
-_ENDPOINT_RE = re.compile(r"(tcp|udp|tls|quic)/(\[[0-9a-fA-F:.]+\]|[^:/\[\]]+):(\d{1,5})")
-
-
-def is_loopback_endpoint(endpoint: str) -> bool:
-    """True if ``endpoint`` is ``<proto>/<loopback address>:<port>`` (127.0.0.0/8, ::1).
-
-    Host names (even ``localhost``) are not accepted: they may resolve elsewhere.
-    """
-    m = _ENDPOINT_RE.fullmatch(endpoint)
-    if m is None:
-        return False
-    host = m.group(2).strip("[]")
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
-
-
 def _check_endpoints(field: str, endpoints: Sequence[str], allow_non_loopback: bool) -> list[str]:
     out = []
     for i, ep in enumerate(endpoints):

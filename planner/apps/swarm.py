@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import os
 import re
+import secrets
 import socket
 import sys
 import tempfile
@@ -66,7 +67,8 @@ class SwarmOptions:
     objective: str | None = None
     link_loss: float | None = None
     seed: int | None = None
-    key_hex: str | None = None
+    key_hex: str | None = None  # None: a fresh key is made for the run (unless insecure)
+    insecure: bool = False
     backend: str = "pymavlink"
     autopilot: str = "mixed"
     timeout_s: float = 180.0
@@ -108,10 +110,11 @@ def _launch(scenario_path: Path, options: SwarmOptions) -> _Launch:
     (workdir / "logs").mkdir(parents=True, exist_ok=True)
     key_file = None
     key = None
-    if options.key_hex:
-        key = bytes.fromhex(options.key_hex)
+    key_hex = options.key_hex or (None if options.insecure else secrets.token_hex(32))
+    if key_hex:
+        key = bytes.fromhex(key_hex)
         key_file = workdir / "mission.key"
-        key_file.write_text(options.key_hex + "\n", encoding="ascii")
+        key_file.write_text(key_hex + "\n", encoding="ascii")
         key_file.chmod(0o600)
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     env.pop("PARALLAX_MISSION_KEY", None)

@@ -150,6 +150,13 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="accept Zenoh endpoints that are not loopback (default: refused)",
     )
     p.add_argument(
+        "--insecure",
+        action="store_true",
+        default=None,
+        help="run without a mission key on non-loopback endpoints (anyone on the network "
+        "could then steer the formation; default: refused)",
+    )
+    p.add_argument(
         "--log-level",
         default="INFO",
         choices=("DEBUG", "INFO", "WARNING", "ERROR"),
@@ -179,6 +186,7 @@ _CONFIG_KEYS = {
     "max_rounds": "int",
     "zenoh_config_file": "str",
     "allow_non_loopback": "bool",
+    "insecure": "bool",
 }
 
 
@@ -244,7 +252,26 @@ def options_from_args(args: argparse.Namespace) -> tuple[Path, NodeOptions]:
         raise ScenarioError("round_period_s", f"must be ≥ 0, got {merged['round_period_s']}")
     if "link_loss" in merged and not 0.0 <= merged["link_loss"] < 1.0:
         raise ScenarioError("link_loss", f"must be in [0, 1), got {merged['link_loss']}")
+    insecure = bool(merged.pop("insecure", False))
+    if key is None and not insecure and _beyond_loopback(merged):
+        raise ScenarioError(
+            "--key-file",
+            "a node on non-loopback endpoints needs a mission key (--key-file or "
+            f"${KEY_ENV}); pass --insecure to run without one",
+        )
     return scenario_path, NodeOptions(node_id=node_id, key=key, **merged)
+
+
+def _beyond_loopback(merged: dict[str, Any]) -> bool:
+    """Whether the node may talk beyond loopback: a Zenoh file, or endpoints allowed."""
+    from links.mesh.endpoints import is_loopback_endpoint
+
+    endpoints = [*merged.get("listen", ()), *merged.get("connect", ())]
+    return (
+        bool(merged.get("allow_non_loopback"))
+        or merged.get("zenoh_config_file") is not None
+        or not all(is_loopback_endpoint(ep) for ep in endpoints)
+    )
 
 
 def run(args: argparse.Namespace) -> int:

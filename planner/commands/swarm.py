@@ -39,7 +39,16 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="simulated drop probability per link (default: the scenario's [comm])",
     )
     p.add_argument("--seed", type=int, help="seed of the simulated drops (default: the scenario's)")
-    p.add_argument("--key", action="store_true", help="sign messages with a fresh mission key")
+    p.add_argument(
+        "--key",
+        action="store_true",
+        help="sign messages with a fresh mission key (the default; kept for old scripts)",
+    )
+    p.add_argument(
+        "--insecure",
+        action="store_true",
+        help="run without a mission key: anyone on the network could steer the formation",
+    )
     p.add_argument(
         "--backend",
         choices=("pymavlink", "mavsdk"),
@@ -107,7 +116,8 @@ def run(args: argparse.Namespace) -> int:
         objective=args.objective,
         link_loss=args.link_loss,
         seed=args.seed,
-        key_hex=secrets.token_hex(32) if args.key else None,
+        key_hex=None if args.insecure else secrets.token_hex(32),
+        insecure=args.insecure,
         backend=args.backend,
         autopilot=args.autopilot,
         timeout_s=args.timeout,

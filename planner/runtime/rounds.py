@@ -17,7 +17,10 @@ Rules, for receiver i in round t ≥ 1 (round 0 absorbs nothing):
 - a neighbour has *committed* once one of its messages (or statuses) says so, and has
   *finished* once its last message, marked final, or its status says it left its rounds;
 - *done*: every neighbour has committed or finished; a committed node then sends one
-  last message marked final and steps no more.
+  last message marked final and steps no more;
+- *bounded*: a message stamped more than :data:`FUTURE_WINDOW` rounds after the round
+  being waited for is dropped (and counted): an honest neighbour is never that far
+  ahead, and the book holds at most a window of rounds whatever a sender stamps.
 """
 
 from __future__ import annotations
@@ -29,6 +32,9 @@ from typing import Any
 from planner.core import graphs
 from planner.core.message import Message
 
+FUTURE_WINDOW = 16
+"""Rounds ahead of the current one whose messages are kept."""
+
 
 class RoundBook:
     """Receiver ``me``'s messages of one epoch, by round and sender.
@@ -39,7 +45,17 @@ class RoundBook:
         schedule: the epoch's schedule (link model and kills).
     """
 
-    __slots__ = ("_expected", "_pending", "committed", "finished", "me", "neighbours", "schedule")
+    __slots__ = (
+        "_expected",
+        "_pending",
+        "_round",
+        "committed",
+        "finished",
+        "me",
+        "neighbours",
+        "schedule",
+        "too_early",
+    )
 
     def __init__(self, me: int, neighbours: Iterable[int], schedule: graphs.Schedule) -> None:
         self.me = me
@@ -49,6 +65,8 @@ class RoundBook:
         self.finished: set[int] = set()
         self._pending: dict[int, dict[int, Message]] = {}
         self._expected: frozenset[int] = frozenset()
+        self._round: int | None = None  # set by begin(); the simulation never needs it
+        self.too_early = 0
 
     def expected(self, t: int) -> set[int]:
         """The senders whose round ``t − 1`` message round ``t`` waits for."""
@@ -60,6 +78,7 @@ class RoundBook:
 
     def begin(self, t: int) -> frozenset[int]:
         """Start waiting for round ``t``: fix and return its expected senders."""
+        self._round = t
         self._expected = frozenset(self.expected(t))
         return self._expected
 
@@ -69,7 +88,11 @@ class RoundBook:
         return all(j in got for j in self._expected)
 
     def file(self, message: Message, *, final: bool = False) -> None:
-        """Keep a received message (a later copy of the same round replaces it)."""
+        """Keep a received message (a later copy of the same round replaces it); one
+        stamped beyond the window is dropped and counted in ``too_early``."""
+        if self._round is not None and message.round > self._round + FUTURE_WINDOW:
+            self.too_early += 1
+            return
         held = self._pending.get(message.round)
         if held is None:
             held = self._pending[message.round] = {}

@@ -89,6 +89,8 @@ class EpochRunner:
         self.malformed = 0
         self.stale_epoch = 0
         self.unconfirmed_epoch = 0
+        self.too_early = 0  # of the epochs before this one
+        self._book: RoundBook | None = None
         self._carry: list[Envelope] = []
         self._held: deque[Envelope] = deque(maxlen=HELD_MESSAGES)
         self._views: dict[int, tuple[int, ...]] = {}
@@ -100,6 +102,7 @@ class EpochRunner:
         out["malformed_body"] = self.malformed
         out["stale_epoch"] = self.stale_epoch
         out["unconfirmed_epoch"] = self.unconfirmed_epoch
+        out["too_early"] = self.too_early + (0 if self._book is None else self._book.too_early)
         return out
 
     def global_cost(self) -> float | None:
@@ -127,12 +130,14 @@ class EpochRunner:
             outcome = await self._gather(epoch, book, t)
             if outcome is not None:
                 return outcome
+            if self.stop.is_set():  # peers that stop too fall silent: no re-plan now
+                return Outcome.STOPPED
             if self._lose_silent(epoch, book):
                 self._carry = list(self._held)
                 return Outcome.REPLAN
             left = self.options.round_period_s - (self.clock() - started)
-            if left > 0:
-                await pause(self.stop, left)
+            if left > 0 and await pause(self.stop, left):
+                return Outcome.STOPPED
             state, msg = dsspa.step(state, book.inbox(t), t, problem=problem, config=config)
             self._report(epoch, state, t)
             if state.agreement.committed is not None and not committed:
@@ -162,15 +167,20 @@ class EpochRunner:
         self._since = self.clock()
         self._held.clear()
         self._views = {}
-        return RoundBook(me, neighbours, epoch.schedule)
+        if self._book is not None:
+            self.too_early += self._book.too_early
+        self._book = RoundBook(me, neighbours, epoch.schedule)
+        return self._book
 
     async def _gather(self, epoch: Epoch, book: RoundBook, t: int) -> Outcome | None:
         """Receive until round t's expected messages are in, or the round times out."""
         book.begin(t)
         deadline = self.clock() + self.options.round_timeout_s
         while not book.complete(t):
+            if self.stop.is_set():
+                return Outcome.STOPPED
             left = deadline - self.clock()
-            if left <= 0 or self.stop.is_set():
+            if left <= 0:
                 self.status.timeouts += 1
                 return None
             envs = await self.bus.areceive(min(left, RECEIVE_SLICE_S))

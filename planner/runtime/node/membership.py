@@ -92,16 +92,15 @@ class Membership:
         """
         near = set(neighbours)
         short = min(peer_timeout_s, round_timeout_s)
-        start = now if since is None else since
 
         def limit(j: int) -> float:
             return short if j in near or j not in alive else peer_timeout_s
 
-        return {
-            j
-            for j in members
-            if j != self.me and now - max(last_heard.get(j, start), start) > limit(j)
-        }
+        def quiet_since(j: int) -> float:
+            heard = last_heard.get(j, now if since is None else since)
+            return heard if since is None else max(heard, since)
+
+        return {j for j in members if j != self.me and now - quiet_since(j) > limit(j)}
 
     @staticmethod
     def reported_lost(members: tuple[int, ...], views: Mapping[int, Iterable[int]]) -> set[int]:

@@ -208,9 +208,20 @@ class Node:
         return None
 
     async def _commit_and_upload(self, epoch: Epoch) -> None:
-        assert self.runner is not None and self.runner.commit_state is not None
-        committed = self.runner.commit_state.agreement.committed
-        assert committed is not None
+        """Store the epoch's committed plan and upload it; nothing if the node is
+        stopping or the epoch is not the current one (a SIGTERM never stores or uploads
+        the plan of an abandoned epoch)."""
+        runner = self.runner
+        state = None if runner is None else runner.commit_state
+        committed = None if state is None else state.agreement.committed
+        if (
+            self._stop.is_set()
+            or committed is None
+            or epoch.number != self.membership.epoch_number
+            or epoch.members != self.membership.members
+        ):
+            log.info("UAV %d: stopping; no plan stored", self.me)
+            return
         plan = build_plan(
             epoch.problem,
             committed.x(),
@@ -226,6 +237,8 @@ class Node:
         log.info("UAV %d: plan stored in %s", self.me, self.plan_path)
         if self.vehicle is None:
             self.status.phase = "committed"
+            return
+        if self._stop.is_set():
             return
         self.status.phase = "uploading"
         try:
