@@ -174,7 +174,12 @@ def test_the_refusal_is_one_line_and_exit_2(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "PARALLAX_MISSION_KEY"}
     cmd = [sys.executable, "-m", "planner.cli", "node", "--scenario", str(SCENARIO), "--id", "1"]
     got = subprocess.run(
-        [*cmd, "--allow-non-loopback"], check=False, capture_output=True, text=True, env=env
+        [*cmd, "--allow-non-loopback"],
+        check=False,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
     )
     assert got.returncode == 2
     lines = got.stderr.strip().splitlines()
