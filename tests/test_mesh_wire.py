@@ -288,3 +288,36 @@ def test_seal_needs_a_vector_for_state(body: dict[str, object]) -> None:
     assert seal(mission="exp3", sender=1, kind="state", round=0, seq=0, body={"x": (1, 2)})[
         0
     ].x == [1.0, 2.0]
+
+
+def test_with_a_roster_only_the_senders_own_signature_is_accepted() -> None:
+    from links.mesh.identity import make_identities, private_key, roster_keys
+
+    seeds, public = make_identities([1, 2, 3])
+    spec = WireSpec("exp3", frozenset({1, 2, 3}), dim=3, key=KEY, roster=roster_keys(public))
+    body = {"x": [0.1, -2.5, 3.0]}
+
+    def sealed(sender: int, signer: int | None, key: bytes = KEY) -> bytes:
+        identity = None if signer is None else private_key(seeds[signer])
+        return seal(
+            mission="exp3",
+            sender=sender,
+            kind="state",
+            round=4,
+            seq=9,
+            body=body,
+            key=key,
+            identity=identity,
+        )[1]
+
+    assert decode(sealed(2, 2), spec).body == body
+    # member 3 holds the mission key: its tag is good, but it cannot sign as member 2
+    assert rejected(sealed(2, 3), spec) is Reason.IMPERSONATED
+    assert rejected(sealed(2, None), spec) is Reason.IMPERSONATED
+    # an outsider's signature under a wrong mission key is stopped by the tag first
+    assert rejected(sealed(2, 2, key=b"another-key-of-16-bytes"), spec) is Reason.FORGED
+    tampered = bytearray(sealed(2, 2))
+    tampered[HEADER.size + 2] ^= 1  # a body byte: the tag (checked first) breaks
+    assert rejected(bytes(tampered), spec) is Reason.FORGED
+    # without a roster a signed message still reads (the signature is just carried)
+    assert decode(sealed(2, 3), SPEC_KEYED).body == body

@@ -117,3 +117,20 @@ def test_every_demo_run_gets_a_fresh_mission_key_unless_insecure(tmp_path):
         assert r.key_file.stat().st_mode & 0o077 == 0
     bare = _launch(path, SwarmOptions(workdir=tmp_path / "bare", insecure=True))
     assert bare.key is None and bare.key_file is None
+
+
+def test_every_demo_run_gives_each_uav_an_identity_of_its_own(tmp_path):
+    from links.mesh.identity import public_bytes, read_identity, read_roster
+    from planner.apps.swarm import _launch, _node_command
+
+    run = _launch(SCENARIOS / "paper-exp1.toml", SwarmOptions(workdir=tmp_path))
+    keys = tmp_path / "keys"
+    roster = read_roster(keys / "roster.json")
+    assert roster == run.roster and sorted(roster) == list(IDS)
+    seeds = {uid: read_identity(keys / f"uav{uid}.identity") for uid in IDS}
+    assert len(set(seeds.values())) == len(IDS)
+    assert all(public_bytes(seeds[u]) == roster[u] for u in IDS)
+    assert all((keys / f"uav{u}.identity").stat().st_mode & 0o077 == 0 for u in IDS)
+    ports = {u: 7000 + u for u in IDS}
+    cmd = _node_command(run, 2, "udpout:127.0.0.1:1", ports)
+    assert cmd[cmd.index("--identity") + 1] == str(keys / "uav2.identity")

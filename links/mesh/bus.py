@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any, Self
 
+from links.mesh import identity
 from links.mesh.errors import MeshClosedError, MeshConfigError, MeshTimeoutError, Reason, WireError
 from links.mesh.inbox import Inbox, InboxStats
 from links.mesh.keys import PUBLISHED_KINDS, MissionKeys, validate_mission, validate_node_id
@@ -57,6 +58,10 @@ class MeshConfig:
         filter_kinds: the kinds ``vector_from`` applies to (default: state).
         max_message_bytes: longer messages are dropped at the header (``oversized``).
         clock: the clock of :meth:`Bus.last_heard` (the node's own).
+        identity: this member's Ed25519 private key seed (32 bytes); it signs every
+            message (:mod:`links.mesh.identity`).
+        roster: ``{member: 32-byte public key}``; when set, a message must be signed by
+            its sender's own key (``impersonated`` otherwise).
     """
 
     mission: str
@@ -71,6 +76,8 @@ class MeshConfig:
     filter_kinds: frozenset[str] = VECTOR_KINDS
     max_message_bytes: int = MAX_MESSAGE_BYTES
     clock: Callable[[], float] = field(default=time.monotonic, compare=False, repr=False)
+    identity: bytes | None = field(default=None, repr=False)
+    roster: Mapping[int, bytes] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         validate_mission(self.mission)
@@ -89,10 +96,29 @@ class MeshConfig:
             raise MeshConfigError("key", "must be at least 16 bytes")
         if self.inbox_capacity < 1:
             raise MeshConfigError("inbox_capacity", "must be >= 1")
+        self._check_identity()
+
+    def _check_identity(self) -> None:
+        if self.roster is None:
+            if self.identity is not None:
+                raise MeshConfigError("roster", "an identity needs the members' roster")
+            return
+        if missing := sorted(self.members - set(self.roster)):
+            raise MeshConfigError("roster", f"no public key for members {missing}")
+        if not self.observer:
+            if self.identity is None:
+                raise MeshConfigError("identity", "a member needs its identity with a roster")
+            if identity.public_bytes(self.identity) != self.roster[self.node_id]:
+                raise MeshConfigError(
+                    "identity", f"is not the key the roster gives for {self.node_id}"
+                )
 
     @property
     def spec(self) -> WireSpec:
-        return WireSpec(self.mission, self.members, self.dim, self.key, self.max_message_bytes)
+        roster = None if self.roster is None else identity.roster_keys(self.roster)
+        return WireSpec(
+            self.mission, self.members, self.dim, self.key, self.max_message_bytes, roster
+        )
 
     @property
     def peers(self) -> frozenset[int]:
@@ -144,6 +170,7 @@ class Bus(ClosesOnExit, ABC):
         )
         self.inbox.set_vector_from(config.vector_from, config.filter_kinds)
         self._seq = SeqCounter()
+        self._signer = None if config.identity is None else identity.private_key(config.identity)
         self._lock = threading.Condition()
         self._alive: set[int] = set()
         self._sent = self._sent_bytes = 0
@@ -188,6 +215,7 @@ class Bus(ClosesOnExit, ABC):
             seq=self._seq.next(),
             body=body,
             key=self.config.key,
+            identity=self._signer,
         )
         return payload
 
@@ -218,6 +246,7 @@ class Bus(ClosesOnExit, ABC):
             body=body,
             key=self.config.key,
             epoch=epoch,
+            identity=self._signer,
         )
         # A vector of the wrong length fails here, loudly, not silently at every receiver.
         dim = self.config.dim

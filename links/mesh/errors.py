@@ -49,6 +49,9 @@ class Reason(StrEnum):
     """Non-finite number anywhere, negative round, or ``body.x`` of the wrong shape."""
     FORGED = "forged"
     """A mission key is configured and the tag is missing or wrong."""
+    IMPERSONATED = "impersonated"
+    """A roster of member keys is configured and the message is not signed by its
+    sender's own key (a holder of the mission key signing as another member)."""
     REPLAYED = "replayed"
     """A mission key is configured and ``seq`` is not above the last accepted one."""
     DROPPED_BY_LINK_MODEL = "dropped_by_link_model"

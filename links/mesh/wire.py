@@ -8,7 +8,7 @@ field          bytes  meaning
 magic          2      ``b"PX"``
 version        1      :data:`WIRE_VERSION` (2)
 kind           1      1 ``state``, 2 ``status``, 3 ``info``, 4 ``beat``
-flags          1      bit 0: a tag follows the body
+flags          1      bit 0: a tag follows; bit 1: a signature follows the body
 (reserved)     1      0
 mission        8      the first 8 bytes of SHA-256 of the mission id
 sender         4      the node id (unsigned, big-endian like every field)
@@ -17,6 +17,7 @@ round          4      the sender's round (or its status number)
 seq            8      strictly increasing per sender; seeded from the wall clock in µs
 length         4      bytes of the body
 body           length :mod:`links.mesh.body`: a JSON skeleton and a float64 block
+signature      64     optional: Ed25519 by the sender's own key over header and body
 tag            32     HMAC-SHA256 under the mission key of everything before it
 =============  =====  ==============================================================
 
@@ -26,7 +27,9 @@ passed: more bytes than the cap → ``oversized``; shorter than a header, wrong 
 ``garbage``; another version → ``wrong_version``; unknown kind → ``garbage``; mission →
 ``wrong_mission``; sender not a member → ``non_member``; a key expression that disagrees
 with kind or sender, a length that does not add up → ``garbage``; with a mission key, no
-tag or a wrong one → ``forged``. Only then is the body decoded (``garbage``,
+tag or a wrong one → ``forged``; with a roster of the members' public keys, no signature
+or one that is not the sender's → ``impersonated`` (someone holding the mission key
+signing as another member). Only then is the body decoded (``garbage``,
 ``bad_value``: see :mod:`links.mesh.body`) and, for ``state``, ``x`` checked
 (``bad_value``). Replays need state and are checked by :class:`ReplayGuard`. Without a
 key a tag, if present, is not checked (there is nothing to check it with).
@@ -57,6 +60,8 @@ VECTOR_KINDS: frozenset[str] = frozenset({"state"})
 KIND_CODES: dict[str, int] = {"state": 1, "status": 2, "info": 3, "beat": 4}
 _KIND_NAMES = {v: k for k, v in KIND_CODES.items()}
 FLAG_TAGGED = 1
+FLAG_SIGNED = 2
+SIGNATURE_BYTES = 64
 HEADER = struct.Struct(">2sBBBx8sIIIQI")
 TAG_BYTES = 32
 _U32 = (1 << 32) - 1
@@ -105,6 +110,8 @@ class WireSpec:
         key: the pre-shared mission key; when set, every message must carry a valid tag
             and replays are rejected.
         max_bytes: messages longer than this are dropped at the header.
+        roster: each member's Ed25519 public key (``cryptography`` objects); when set,
+            every message must be signed by its sender's own key.
     """
 
     mission: str
@@ -112,6 +119,7 @@ class WireSpec:
     dim: int | None = None
     key: bytes | None = field(default=None, repr=False)
     max_bytes: int = MAX_MESSAGE_BYTES
+    roster: Mapping[int, Any] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         validate_mission(self.mission)
@@ -129,17 +137,22 @@ def frame(
     key: bytes | None = None,
     epoch: int = 0,
     version: int = WIRE_VERSION,
+    identity: Any = None,
 ) -> bytes:
-    """Header, body bytes and (with ``key``) tag: the raw message. Tests use it to build
-    messages no honest sender would (another version, any kind code)."""
+    """Header, body bytes, (with ``identity``, an Ed25519 private key) signature and
+    (with ``key``) tag: the raw message. Tests use it to build messages no honest sender
+    would (another version, any kind code)."""
     code = KIND_CODES[kind] if isinstance(kind, str) else kind
-    flags = FLAG_TAGGED if key is not None else 0
+    flags = (FLAG_TAGGED if key is not None else 0) | (FLAG_SIGNED if identity else 0)
     head = HEADER.pack(
         MAGIC, version, code, flags, mission_digest(mission), sender, epoch, round, seq, len(body)
     )
+    out = head + body
+    if identity is not None:
+        out += identity.sign(out)
     if key is None:
-        return head + body
-    return head + body + hmac.new(key, head + body, hashlib.sha256).digest()
+        return out
+    return out + hmac.new(key, out, hashlib.sha256).digest()
 
 
 def seal(
@@ -152,8 +165,10 @@ def seal(
     body: Mapping[str, Any],
     key: bytes | None = None,
     epoch: int = 0,
+    identity: Any = None,
 ) -> tuple[Envelope, bytes]:
-    """Build an envelope and its wire bytes; sign it if ``key`` is given.
+    """Build an envelope and its wire bytes; tag it if ``key`` is given, sign it if
+    ``identity`` (the sender's Ed25519 private key) is.
 
     Raises:
         WireError: ``bad_value`` if the body holds a non-finite number or something JSON
@@ -185,9 +200,10 @@ def seal(
         body=encode_body(body_dict),
         key=key,
         epoch=epoch,
+        identity=identity,
     )
     tag = payload[-TAG_BYTES:] if key is not None else None
-    end = len(payload) - (TAG_BYTES if tag else 0)
+    end = len(payload) - (TAG_BYTES if tag else 0) - (SIGNATURE_BYTES if identity else 0)
     decoded = decode_body(memoryview(payload)[HEADER.size : end])  # what receivers get
     env = Envelope(mission, sender, kind, round, seq, decoded, tag=tag, epoch=epoch, raw=payload)
     return env, payload
@@ -205,16 +221,18 @@ def decode(payload: bytes, spec: WireSpec, *, key_expr: str | None = None) -> En
     Raises:
         WireError: with the reason of the first failed check.
     """
-    kind, sender, epoch, round_, seq, body_end, tagged = _check_header(payload, spec, key_expr)
-    tag = None
-    if tagged:
-        tag = payload[body_end:]
+    kind, sender, epoch, round_, seq, body_end, flags = _check_header(payload, spec, key_expr)
+    view = memoryview(payload)
+    signed_end = body_end + (SIGNATURE_BYTES if flags & FLAG_SIGNED else 0)
+    tag = bytes(view[signed_end:]) if flags & FLAG_TAGGED else None
     if spec.key is not None:
         if tag is None:
             raise WireError(Reason.FORGED, "no tag but a mission key is configured")
-        want = hmac.new(spec.key, memoryview(payload)[:body_end], hashlib.sha256).digest()
+        want = hmac.new(spec.key, view[:signed_end], hashlib.sha256).digest()
         if not hmac.compare_digest(want, tag):
             raise WireError(Reason.FORGED, "tag does not match")
+    if spec.roster is not None:
+        _check_signature(view, body_end, signed_end, spec.roster.get(sender), sender)
     body = decode_body(memoryview(payload)[HEADER.size : body_end])
     if kind in VECTOR_KINDS:
         _check_vector(body, spec.dim)
@@ -223,9 +241,23 @@ def decode(payload: bytes, spec: WireSpec, *, key_expr: str | None = None) -> En
     )
 
 
+def _check_signature(
+    view: memoryview, body_end: int, signed_end: int, public: Any, sender: int
+) -> None:
+    """The sender's own Ed25519 signature over header and body."""
+    from cryptography.exceptions import InvalidSignature
+
+    if signed_end == body_end or public is None:
+        raise WireError(Reason.IMPERSONATED, f"not signed by member {sender}'s key")
+    try:
+        public.verify(bytes(view[body_end:signed_end]), bytes(view[:body_end]))
+    except InvalidSignature:
+        raise WireError(Reason.IMPERSONATED, f"signature is not member {sender}'s") from None
+
+
 def _check_header(
     payload: bytes, spec: WireSpec, key_expr: str | None
-) -> tuple[str, int, int, int, int, int, bool]:
+) -> tuple[str, int, int, int, int, int, int]:
     """Size, magic, version, kind, mission, sender, key expression, length."""
     n = len(payload)
     if n > spec.max_bytes:
@@ -240,7 +272,7 @@ def _check_header(
     if version != WIRE_VERSION:
         raise WireError(Reason.WRONG_VERSION, f"version {version}, expected {WIRE_VERSION}")
     kind = _KIND_NAMES.get(code)
-    if kind is None or flags & ~FLAG_TAGGED:
+    if kind is None or flags & ~(FLAG_TAGGED | FLAG_SIGNED):
         raise WireError(Reason.GARBAGE, f"unknown kind {code} or flags {flags}")
     if digest != mission_digest(spec.mission):
         raise WireError(Reason.WRONG_MISSION, f"not mission {spec.mission!r}")
@@ -255,11 +287,13 @@ def _check_header(
             raise WireError(
                 Reason.GARBAGE, f"key says {key_kind}/{key_sender}, header says {kind}/{sender}"
             )
-    tagged = bool(flags & FLAG_TAGGED)
     body_end = HEADER.size + length
-    if body_end + (TAG_BYTES if tagged else 0) != n:
+    trailer = (TAG_BYTES if flags & FLAG_TAGGED else 0) + (
+        SIGNATURE_BYTES if flags & FLAG_SIGNED else 0
+    )
+    if body_end + trailer != n:
         raise WireError(Reason.GARBAGE, f"length {length} does not add up to {n} bytes")
-    return kind, sender, epoch, round_, seq, body_end, tagged
+    return kind, sender, epoch, round_, seq, body_end, flags
 
 
 def _check_vector(body: dict[str, Any], dim: int | None) -> None:

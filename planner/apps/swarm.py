@@ -91,6 +91,7 @@ class _Launch:
     key: bytes | None
     key_file: Path | None
     env: dict[str, str]
+    roster: dict[int, bytes] | None = None  # with identities in workdir/keys/
     py: tuple[str, ...] = (sys.executable, "-m", "planner.cli")
 
     def start(self, name: str, cmd: list[str]) -> ChildProcess:
@@ -116,9 +117,27 @@ def _launch(scenario_path: Path, options: SwarmOptions) -> _Launch:
         key_file = workdir / "mission.key"
         key_file.write_text(key_hex + "\n", encoding="ascii")
         key_file.chmod(0o600)
+    roster = None if key is None else _identities(workdir / "keys", scenario.uav_ids)
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     env.pop("PARALLAX_MISSION_KEY", None)
-    return _Launch(scenario, scenario_path, options, workdir, workdir / "state", key, key_file, env)
+    return _Launch(
+        scenario, scenario_path, options, workdir, workdir / "state", key, key_file, env, roster
+    )
+
+
+def _identities(folder: Path, ids: Sequence[int]) -> dict[int, bytes]:
+    """A fresh Ed25519 identity per UAV (``uav<id>.identity``, owner-only) and the roster
+    of their public keys (``roster.json``); returns the roster."""
+    from links.mesh.identity import make_identities, roster_text
+
+    folder.mkdir(parents=True, exist_ok=True)
+    seeds, roster = make_identities(ids)
+    for uid, seed in seeds.items():
+        path = folder / f"uav{uid}.identity"
+        path.touch(mode=0o600)
+        path.write_text(seed.hex() + "\n", encoding="ascii")
+    (folder / "roster.json").write_text(roster_text(roster), encoding="utf-8")
+    return roster
 
 
 def run_swarm(
@@ -152,7 +171,8 @@ def run_swarm(
         endpoints = [f"tcp/127.0.0.1:{ports[uid]}" for uid in scenario.uav_ids]
         # join once the seed listens, so that Zenoh's back-off does not hide the start
         _wait_listening(ports[min(scenario.uav_ids)], nodes, out, min(60.0, options.timeout_s))
-        observer_bus = ZenohBus(observer_config(scenario, run.key), zenoh_config(connect=endpoints))
+        watcher = observer_config(scenario, run.key, run.roster)
+        observer_bus = ZenohBus(watcher, zenoh_config(connect=endpoints))
         obs = Observer(scenario, observer_bus)
         finished = _watch(scenario, obs, nodes, options, out)
         statuses = dict(obs.statuses)
@@ -267,6 +287,10 @@ def _node_command(run: _Launch, uid: int, url: str, ports: dict[int, int]) -> li
             cmd += [flag, str(value)]
     if run.key_file is not None:
         cmd += ["--key-file", str(run.key_file)]
+    if run.roster is not None:
+        keys = run.workdir / "keys"
+        cmd += ["--identity", str(keys / f"uav{uid}.identity")]
+        cmd += ["--roster", str(keys / "roster.json")]
     return cmd
 
 

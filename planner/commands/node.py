@@ -82,6 +82,19 @@ def configure(p: argparse.ArgumentParser) -> None:
         help=f"mission key as hex (≥ 32 digits); or set ${KEY_ENV}",
     )
     p.add_argument(
+        "--identity",
+        type=Path,
+        metavar="FILE",
+        help="this member's Ed25519 private key, 64 hex digits (with --roster: every "
+        "message is signed by its sender; default: none)",
+    )
+    p.add_argument(
+        "--roster",
+        type=Path,
+        metavar="FILE",
+        help='every member\'s public key, JSON {"<id>": "<hex>"} (default: none)',
+    )
+    p.add_argument(
         "--state-dir",
         type=Path,
         metavar="DIR",
@@ -175,6 +188,8 @@ _CONFIG_KEYS = {
     "altitude_frame": "str",
     "position_source": "str",
     "key_file": "str",
+    "identity": "str",
+    "roster": "str",
     "state_dir": "str",
     "objective": "str",
     "link_loss": "float",
@@ -197,7 +212,7 @@ def read_node_config(path: Path) -> dict[str, Any]:
     out = {key: table.get(key, kind) for key, kind in _CONFIG_KEYS.items() if table.has(key)}
     table.done()
     base = path.parent
-    for key in ("scenario", "key_file", "state_dir", "zenoh_config_file"):
+    for key in ("scenario", "key_file", "identity", "roster", "state_dir", "zenoh_config_file"):
         if key in out:
             out[key] = (base / out[key]).resolve()
     return out
@@ -226,6 +241,21 @@ def read_key(path: Path | None) -> bytes | None:
     return key
 
 
+def _identity(identity: Any, roster: Any) -> dict[str, Any]:
+    """The member identity and the roster from their files (both, or neither)."""
+    from links.mesh.errors import MeshConfigError
+    from links.mesh.identity import read_identity, read_roster
+
+    if (identity is None) != (roster is None):
+        raise ScenarioError("--roster" if roster is None else "--identity", "give both or neither")
+    if identity is None:
+        return {}
+    try:
+        return {"identity": read_identity(Path(identity)), "roster": read_roster(Path(roster))}
+    except MeshConfigError as exc:
+        raise ScenarioError(exc.field, exc.reason) from None
+
+
 def options_from_args(args: argparse.Namespace) -> tuple[Path, NodeOptions]:
     merged: dict[str, Any] = read_node_config(args.config) if args.config else {}
     for key in _CONFIG_KEYS:
@@ -237,6 +267,7 @@ def options_from_args(args: argparse.Namespace) -> tuple[Path, NodeOptions]:
     if "id" not in merged:
         raise ScenarioError("--id", "is required (or id in --config)")
     key = read_key(Path(merged.pop("key_file")) if "key_file" in merged else None)
+    merged.update(_identity(merged.pop("identity", None), merged.pop("roster", None)))
     scenario_path = Path(merged.pop("scenario"))
     node_id = merged.pop("id")
     for k in ("listen", "connect"):
@@ -252,6 +283,11 @@ def options_from_args(args: argparse.Namespace) -> tuple[Path, NodeOptions]:
         raise ScenarioError("round_period_s", f"must be ≥ 0, got {merged['round_period_s']}")
     if "link_loss" in merged and not 0.0 <= merged["link_loss"] < 1.0:
         raise ScenarioError("link_loss", f"must be in [0, 1), got {merged['link_loss']}")
+    if "identity" in merged:
+        from links.mesh.identity import public_bytes
+
+        if merged["roster"].get(node_id) != public_bytes(merged["identity"]):
+            raise ScenarioError("--identity", f"is not the key the roster gives for UAV {node_id}")
     insecure = bool(merged.pop("insecure", False))
     if key is None and not insecure and _beyond_loopback(merged):
         raise ScenarioError(

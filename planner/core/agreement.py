@@ -6,7 +6,11 @@ Protocol (runs inside every DSSPA round, carried by the ``best`` field of each m
    estimate, quantised canonically (:func:`quantise`: radii in integer micrometres,
    wrapped rotations in integer nanoradians). A proposal is fixed once made.
 2. Every node keeps as ``best`` the proposal of the smallest proposer id it has seen (its
-   own or any message's ``best``) and forwards it in every message (flooding).
+   own or any message's ``best``) and forwards it in every message (flooding) — among
+   the proposals that pass its own checks (:mod:`planner.core.validation`: a member
+   proposed it, it is inside the constraint set, separated, and not clearly worse than
+   the node's own iterate). ``best`` is checked again every round until the commit, and
+   a proposal that fails is dropped and counted (``rejected``).
 3. A node *commits* ``best`` once it has stayed unchanged for ``hold`` rounds and the
    node has converged itself (or, if it has not, after 3·``hold`` rounds). With
    ``hold = 2·D·h`` (D the diameter of the communication graph, h the number of rounds
@@ -26,7 +30,8 @@ proposes, :func:`plan_is_separated`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -60,6 +65,7 @@ class AgreementState:
         committed: the committed proposal, once committed.
         commit_round: round of the commit.
         conflict: a different ``best`` arrived after the commit (never expected).
+        rejected: proposals refused by the checks, by the name of the failed check.
     """
 
     proposal: Proposal | None = None
@@ -68,6 +74,7 @@ class AgreementState:
     committed: Proposal | None = None
     commit_round: int = -1
     conflict: bool = False
+    rejected: Mapping[str, int] = field(default_factory=dict)
 
 
 def quantise(x: np.ndarray) -> tuple[int, ...]:
@@ -109,6 +116,7 @@ def update(
     hold: int,
     *,
     converged: bool = True,
+    check: Callable[[Proposal], str | None] | None = None,
 ) -> AgreementState:
     """One round of the agreement.
 
@@ -122,11 +130,25 @@ def update(
         converged: whether this node has converged; a node that has not waits up to
             ``3·hold`` rounds (so that its own estimate is close to the plan it commits),
             then commits anyway.
+        check: returns why a proposal of another node must not be kept (None: keep it);
+            applied to every distinct proposal heard and, until the commit, to ``best``.
     """
+    rejected = dict(state.rejected)
+    best_before = state.best
+    if check is not None and state.committed is None:
+        verdicts: dict[Proposal, str | None] = {}
+        for p in {*heard, *([best_before] if best_before is not None else [])}:
+            if p != state.proposal:
+                verdicts[p] = why = check(p)
+                if why is not None:
+                    rejected[why] = rejected.get(why, 0) + 1
+        heard = [p for p in heard if verdicts.get(p) is None]
+        if best_before is not None and verdicts.get(best_before) is not None:
+            best_before = None
     proposal = state.proposal
-    if proposal is None and own is not None and state.best is None and not heard:
+    if proposal is None and own is not None and best_before is None and not heard:
         proposal = own
-    candidates = [p for p in (state.best, proposal, *heard) if p is not None]
+    candidates = [p for p in (best_before, proposal, *heard) if p is not None]
     best = min(candidates, key=lambda p: (p.proposer, p.plan)) if candidates else None
     best_since = state.best_since if best == state.best else round
     committed, commit_round, conflict = state.committed, state.commit_round, state.conflict
@@ -139,4 +161,6 @@ def update(
         committed, commit_round = best, round
     if committed is not None and best != committed:
         conflict = True
-    return AgreementState(proposal, best, best_since, committed, commit_round, conflict)
+    return AgreementState(
+        proposal, best, best_since, committed, commit_round, conflict, rejected
+    )

@@ -68,6 +68,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from planner.core import agreement as ag
+from planner.core import validation
 from planner.core.message import Message, Share
 from planner.core.objectives import Problem
 
@@ -379,7 +380,13 @@ def advance(
         ):
             own = ag.Proposal(s.id, plan)
     agreement = ag.update(
-        s.agreement, list(fused.proposals), own, round, config.hold_rounds, converged=converged
+        s.agreement,
+        list(fused.proposals),
+        own,
+        round,
+        config.hold_rounds,
+        converged=converged,
+        check=lambda p: validation.check(problem, p, x, config.min_separation_m),
     )
     # split the mass among the acknowledged out-neighbours and oneself
     out = sorted(j for j, r in s.last_ack.items() if round - r <= config.ack_window)

@@ -36,12 +36,15 @@ def observer_id(scenario: Scenario) -> int:
     return max(scenario.uav_ids) + 1000
 
 
-def observer_config(scenario: Scenario, key: bytes | None = None) -> MeshConfig:
+def observer_config(
+    scenario: Scenario, key: bytes | None = None, roster: dict[int, bytes] | None = None
+) -> MeshConfig:
     return MeshConfig(
         mission=scenario.name,
         node_id=observer_id(scenario),
         members=frozenset(scenario.uav_ids),
         key=key,
+        roster=roster,
         observer=True,
         vector_from=frozenset(),  # status is enough: skip decoding the consensus traffic
     )

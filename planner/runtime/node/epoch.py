@@ -15,7 +15,7 @@ from __future__ import annotations
 import asyncio
 import logging
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from enum import Enum
 from typing import Any
 
@@ -24,7 +24,7 @@ import numpy as np
 from links.mesh.bus import Bus
 from links.mesh.wire import Envelope
 from planner.assemble import Epoch
-from planner.core import dsspa
+from planner.core import dsspa, validation
 from planner.core.message import StateMessage
 from planner.errors import PlannerError
 from planner.plan.document import plan_digest
@@ -90,6 +90,8 @@ class EpochRunner:
         self.stale_epoch = 0
         self.unconfirmed_epoch = 0
         self.too_early = 0  # of the epochs before this one
+        self._plan_rejected: dict[str, int] = {}  # of the epochs before this one
+        self._plan_now: Mapping[str, int] = {}
         self._book: RoundBook | None = None
         self._carry: list[Envelope] = []
         self._held: deque[Envelope] = deque(maxlen=HELD_MESSAGES)
@@ -103,6 +105,9 @@ class EpochRunner:
         out["stale_epoch"] = self.stale_epoch
         out["unconfirmed_epoch"] = self.unconfirmed_epoch
         out["too_early"] = self.too_early + (0 if self._book is None else self._book.too_early)
+        for reason in validation.REASONS:  # proposals refused by the checks, all epochs
+            got = self._plan_rejected.get(reason, 0) + self._plan_now.get(reason, 0)
+            out[f"plan_{reason}"] = got
         return out
 
     def global_cost(self) -> float | None:
@@ -169,6 +174,9 @@ class EpochRunner:
         self._views = {}
         if self._book is not None:
             self.too_early += self._book.too_early
+        for reason, n in self._plan_now.items():
+            self._plan_rejected[reason] = self._plan_rejected.get(reason, 0) + n
+        self._plan_now = {}
         self._book = RoundBook(me, neighbours, epoch.schedule)
         return self._book
 
@@ -267,6 +275,7 @@ class EpochRunner:
 
     def _report(self, epoch: Epoch, state: dsspa.NodeState, t: int) -> None:
         st = self.status
+        self._plan_now = state.agreement.rejected
         st.round = t
         st.local_cost = state.local_cost
         target = dsspa.target_estimate(epoch.problem, epoch.config, self.me, t)

@@ -59,6 +59,8 @@ def mesh_config(
         node_id=me,
         members=frozenset(scenario.uav_ids),
         key=options.key,
+        identity=options.identity,
+        roster=options.roster,
         link_model=links,
         vector_from=frozenset(links.schedule.neighbours(me)),
         filter_kinds=LISTENED_KINDS,

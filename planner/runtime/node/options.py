@@ -22,6 +22,9 @@ class NodeOptions:
         position_source: ``scenario`` (plan from the scenario's positions, as
             ``parallax plan`` does) or ``vehicle`` (from the vehicle's reported position).
         key: pre-shared mission key, or None.
+        identity: this member's Ed25519 private key seed (32 bytes), or None.
+        roster: every member's Ed25519 public key, or None (then messages are not signed
+            per member: anyone with the mission key can sign as any member).
         state_dir: where the committed plan is stored.
         objective, link_loss, seed: overrides of the scenario (as ``parallax plan``'s).
         join_timeout_s: how long to wait for the other members at start.
@@ -43,6 +46,8 @@ class NodeOptions:
     altitude_frame: str = "relative"
     position_source: str = "scenario"
     key: bytes | None = field(default=None, repr=False)
+    identity: bytes | None = field(default=None, repr=False)
+    roster: dict[int, bytes] | None = field(default=None, repr=False)
     state_dir: Path = Path("parallax-state")
     objective: str | None = None
     link_loss: float | None = None
