@@ -386,7 +386,7 @@ def advance(
         round,
         config.hold_rounds,
         converged=converged,
-        check=lambda p: validation.check(problem, p, x, config.min_separation_m),
+        check=lambda p: validation.check(problem, p, x, config.min_separation_m, converged),
     )
     # split the mass among the acknowledged out-neighbours and oneself
     out = sorted(j for j, r in s.last_ack.items() if round - r <= config.ack_window)

@@ -10,8 +10,13 @@ iterate moves) and the one it commits:
    and rotations wrapped, up to the quantum of :func:`~planner.core.agreement.quantise`);
 3. ``separation``: its UAV positions keep every pair at least the minimum separation
    apart;
-4. ``objective``: its global objective (true target, every term) is no worse than that
-   of the node's own current iterate by more than :data:`OBJECTIVE_TOLERANCE` relative.
+4. ``objective``: once the node has converged, the plan's global objective (true target,
+   every term) is no worse than that of the node's own iterate by more than
+   :data:`OBJECTIVE_TOLERANCE` relative. Before that the node's iterate may sit anywhere
+   (the objectives are not convex: the start can even score better than the optimum
+   the consensus reaches), so the comparison waits for the node's own convergence; the
+   kept ``best`` is checked again every round, so a plan taken on trust early is
+   dropped once the node knows better, before any commit of a converged node.
 
 An honest proposal is a converged iterate, so it passes all four on every node: the
 simulation and the onboard node run the same checks in the same rounds, and a clean run
@@ -29,8 +34,10 @@ if TYPE_CHECKING:
     from planner.core.agreement import Proposal
     from planner.core.objectives import Problem
 
-OBJECTIVE_TOLERANCE = 1e-3
-"""How much worse (relative) than the node's own iterate a plan's objective may be."""
+OBJECTIVE_TOLERANCE = 0.1
+"""How much worse (relative) than the node's own iterate a plan's objective may be: the
+iterates of the nodes that do not own a radius's gradient approach it slowly, so a
+converged node may still score a few per cent below the plan it is about to commit."""
 RHO_SLACK_M = 1e-6
 PHI_SLACK_RAD = 1e-9
 REASONS = ("proposer", "constraints", "separation", "objective")
@@ -77,9 +84,13 @@ def objective_check(problem: Problem, proposal: Proposal, own_x: np.ndarray) -> 
 
 
 def check(
-    problem: Problem, proposal: Proposal, own_x: np.ndarray, min_separation_m: float
+    problem: Problem,
+    proposal: Proposal,
+    own_x: np.ndarray,
+    min_separation_m: float,
+    converged: bool = True,
 ) -> str | None:
-    """All four checks; the name of the first that fails, or None.
+    """All four checks (the objective only once ``converged``); the first failing name.
 
     The static checks of a proposal are remembered per problem (a few dozen at most: a
     proposal is relayed by every neighbour in every round).
@@ -90,4 +101,6 @@ def check(
         if len(memo) >= _MEMO_SIZE:
             memo.clear()
         memo[key] = static_check(problem, proposal, min_separation_m)
-    return memo[key] or objective_check(problem, proposal, own_x)
+    if memo[key] is not None or not converged:
+        return memo[key]
+    return objective_check(problem, proposal, own_x)

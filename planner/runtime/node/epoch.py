@@ -31,6 +31,7 @@ from planner.plan.document import plan_digest
 from planner.runtime.node.membership import Membership, Verdict
 from planner.runtime.node.mesh import LISTENED_KINDS, ScheduleLinks, publish_state
 from planner.runtime.node.options import NodeOptions
+from planner.runtime.node.proposals import ProposalSeals
 from planner.runtime.node.status import FINISHED_PHASES, NodeStatus
 from planner.runtime.node.timing import pause
 from planner.runtime.rounds import RoundBook
@@ -83,6 +84,11 @@ class EpochRunner:
         self.links = links
         self.clock = clock
         self.stop = stop
+        self.seals = (
+            None
+            if options.identity is None or options.roster is None
+            else ProposalSeals(bus.config.mission, self.me, options.identity, options.roster)
+        )
         self.commit_state: dsspa.NodeState | None = None
         self.epoch: Epoch | None = None
         self.last_x: tuple[np.ndarray, np.ndarray] | None = None
@@ -104,6 +110,7 @@ class EpochRunner:
         out["malformed_body"] = self.malformed
         out["stale_epoch"] = self.stale_epoch
         out["unconfirmed_epoch"] = self.unconfirmed_epoch
+        out["plan_signature"] = 0 if self.seals is None else self.seals.rejected
         out["too_early"] = self.too_early + (0 if self._book is None else self._book.too_early)
         for reason in validation.REASONS:  # proposals refused by the checks, all epochs
             got = self._plan_rejected.get(reason, 0) + self._plan_now.get(reason, 0)
@@ -130,7 +137,7 @@ class EpochRunner:
         for t in range(1, epoch.max_rounds):
             if self.stop.is_set():
                 return Outcome.STOPPED
-            publish_state(self.bus, self.status, epoch, msg)
+            publish_state(self.bus, self.status, epoch, msg, seals=self.seals)
             started = self.clock()
             outcome = await self._gather(epoch, book, t)
             if outcome is not None:
@@ -151,7 +158,7 @@ class EpochRunner:
                 self.status.committed_s = self.clock()
             if committed and book.done():
                 # a last message, marked final, so that no neighbour waits for us again
-                publish_state(self.bus, self.status, epoch, msg, final=True)
+                publish_state(self.bus, self.status, epoch, msg, final=True, seals=self.seals)
                 return Outcome.COMMITTED
         raise PlannerError(f"no committed plan after {epoch.max_rounds} rounds")
 
@@ -215,7 +222,7 @@ class EpochRunner:
 
     def _state(self, env: Envelope, epoch: Epoch, book: RoundBook) -> Outcome | None:
         try:
-            sm = StateMessage.from_body(env.sender, env.round, env.body)
+            sm = StateMessage.from_body(env.sender, env.round, self._unseal(env.body))
         except (ValueError, TypeError, KeyError):
             self.malformed += 1
             return None
@@ -250,6 +257,16 @@ class EpochRunner:
                 views[sender] = tuple(members)
         views.update(self._views)
         return views
+
+    def _unseal(self, body: dict[str, Any]) -> dict[str, Any]:
+        """The body with its proposal's signature checked (against the member list the
+        message names) and taken off; without identities, the body as it is."""
+        members = body.get("epoch")
+        if self.seals is None or not isinstance(members, list):
+            return body
+        if not all(type(m) is int for m in members):
+            return body
+        return self.seals.open(body, tuple(members))
 
     def _lose_silent(self, epoch: Epoch, book: RoundBook) -> bool:
         """Drop the members lost by now (silent here, or reported lost by a majority);

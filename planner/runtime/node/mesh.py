@@ -16,6 +16,7 @@ from planner.assemble import Epoch
 from planner.core import dsspa, graphs
 from planner.core.message import StateMessage
 from planner.runtime.node.options import NodeOptions
+from planner.runtime.node.proposals import ProposalSeals
 from planner.runtime.node.status import NodeStatus
 from planner.runtime.rounds import body_size
 from planner.scenario import Scenario
@@ -69,10 +70,19 @@ def mesh_config(
 
 
 def publish_state(
-    bus: Bus, status: NodeStatus, epoch: Epoch, msg: dsspa.Message, *, final: bool = False
+    bus: Bus,
+    status: NodeStatus,
+    epoch: Epoch,
+    msg: dsspa.Message,
+    *,
+    final: bool = False,
+    seals: ProposalSeals | None = None,
 ) -> None:
-    """Send a round's message in its epoch, and count it."""
+    """Send a round's message in its epoch (its proposal signed, with ``seals``), and
+    count it."""
     body = StateMessage(msg, epoch.members, final).to_body()
+    if seals is not None:
+        body = seals.seal(body, epoch.members)
     env = bus.publish("state", msg.round, body, epoch=epoch.number)
     status.messages_sent += 1
     status.bytes_sent += body_size(env.body)
