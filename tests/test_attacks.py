@@ -341,7 +341,11 @@ def test_future_rounds_from_a_member_are_dropped_beyond_a_window(tmp_path, clean
         assert book is not None and len(book._pending) <= FUTURE_WINDOW + 2
 
 
-def test_oversized_deep_and_unknown_version_messages_are_refused_at_the_header(tmp_path, clean):
+def test_oversized_deep_and_unknown_version_messages_are_refused_at_the_header(
+    tmp_path, clean, caplog
+):
+    """200 volleys to every member; also: each node logs a summary of what it refused at
+    most every 10 s, never a line (or a traceback) per message."""
     keys = MissionKeys(SCENARIO.name)
     deep = b'{"a":' + b"[" * 20_000 + b"]" * 20_000 + b"}"
     deep_body = len(deep).to_bytes(4, "big") + deep
@@ -383,4 +387,8 @@ def test_oversized_deep_and_unknown_version_messages_are_refused_at_the_header(t
     form.run(until=lambda f: f.all_phase("committed"), script=shower)
     _assert_clean_outcome(form, clean)
     for reason in ("oversized", "forged", "wrong_version"):
-        assert all(form.status(i).rejected[reason] > 0 for i in IDS), reason
+        assert all(form.status(i).rejected[reason] >= 200 for i in IDS), reason
+    lines = [r for r in caplog.records if "refused since the last summary" in r.getMessage()]
+    per_node = {i: sum(f"UAV {i}:" in r.getMessage() for r in lines) for i in IDS}
+    assert all(1 <= n <= form.now / 10 + 1 for n in per_node.values()), per_node
+    assert not any(r.exc_info for r in caplog.records)

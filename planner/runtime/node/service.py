@@ -12,6 +12,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import signal
 import time
 from collections.abc import Callable
@@ -37,6 +38,8 @@ log = logging.getLogger("parallax.node")
 
 EXIT_OK = 0
 EXIT_FAILED = 1
+REJECT_LOG_PERIOD_S = 10.0
+"""Least time between two log lines summarising refused messages."""
 
 
 class Node:
@@ -80,6 +83,8 @@ class Node:
         self.plan: Plan | None = None
         self._stop = asyncio.Event()
         self._publisher = StatusPublisher(self.status, options.status_period_s)
+        self._rejects_logged: dict[str, int] = {}
+        self._rejects_logged_at = -math.inf
         self._start_enu: list[float] | None = None
 
     # -- public --------------------------------------------------------------------
@@ -274,6 +279,7 @@ class Node:
         st = self.status
         if self.runner is not None:
             st.rejected = self.runner.rejections()
+            self._summarise_rejects(st.rejected)
             cost = self.runner.global_cost()
             if cost is not None:
                 st.global_cost = cost
@@ -285,6 +291,22 @@ class Node:
             "accepted": inbox.accepted,
         }
         return bus
+
+    def _summarise_rejects(self, counts: dict[str, int]) -> None:
+        """One log line, at most every :data:`REJECT_LOG_PERIOD_S`, with what was refused
+        since the last one (never a line per message)."""
+        now = self._clock()
+        if now - self._rejects_logged_at < REJECT_LOG_PERIOD_S:
+            return
+        new = {
+            k: v - self._rejects_logged.get(k, 0)
+            for k, v in counts.items()
+            if k != "dropped_by_link_model" and v > self._rejects_logged.get(k, 0)
+        }
+        if new:
+            log.warning("UAV %d: refused since the last summary: %s", self.me, new)
+            self._rejects_logged = dict(counts)
+            self._rejects_logged_at = now
 
     # -- signals and closing -----------------------------------------------------------
 
