@@ -184,18 +184,3 @@ def test_bad_arguments_are_rejected():
     ):
         with pytest.raises(ValueError):
             build_problem(sc, **kw)
-
-
-@pytest.mark.parametrize(("objective", "form", "mu"), CASES)
-@pytest.mark.parametrize("name", ["paper-exp3", "altitude-exp1"])
-def test_batched_local_evaluation_equals_the_per_node_one(name, objective, form, mu):
-    problem = build_problem(_scenario(name), objective=objective, form=form, transit_weight=mu)
-    rng = np.random.default_rng(10)
-    ids = list(problem.uav_ids)
-    xs = np.array([_perturbed(problem, int(s)) for s in rng.integers(0, 1000, len(ids))])
-    targets = problem.formation.target_enu_m + rng.normal(0.0, 100.0, (len(ids), 3))
-    costs, grads = problem.local_costs_and_gradients(ids, xs, targets)
-    for k, i in enumerate(ids):
-        f, g = problem.local_cost_and_gradient(i, xs[k], targets[k])
-        assert costs[k] == pytest.approx(f, rel=1e-12)
-        assert np.allclose(grads[k], g, rtol=1e-10, atol=1e-12 * np.max(np.abs(g)))

@@ -305,10 +305,10 @@ def unit_pairs(formation: Formation) -> list[tuple[int, int]]:
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray:
-    """Wrap angles to [−π, π] with IEEE remainder (exact, so wrapping twice changes nothing)."""
-    flat = np.asarray(a, float).ravel()
-    wrapped = np.array([math.remainder(v, _TWO_PI) for v in flat], dtype=float)
-    return wrapped.reshape(np.shape(a))
+    """Wrap angles to [−π, π]: a − 2π·rint(a / 2π), elementwise (vectorised; an angle in
+    [−π, π] is returned unchanged, so wrapping twice changes nothing)."""
+    a = np.asarray(a, float)
+    return a - _TWO_PI * np.rint(a / _TWO_PI)
 
 
 _TWO_PI = 2.0 * math.pi
@@ -323,15 +323,15 @@ class ConstraintSet:
 
     def project(self, x: np.ndarray) -> np.ndarray:
         """Ω_X(x): clip the radii to their bounds, wrap the rotations to [−π, π]
-        (the one projection of the project)."""
+        (the one projection of the project); x ``(n,)`` or a stack of rows ``(M, n)``."""
         out = self.clip_radii(x)
-        out[1::2] = wrap_angle(out[1::2])
+        out[..., 1::2] = wrap_angle(out[..., 1::2])
         return out
 
     def clip_radii(self, x: np.ndarray) -> np.ndarray:
         """x with its radii clipped to [ρ_lo, ρ_hi] and its rotations as they are (a copy)."""
         out = np.array(x, float)
-        out[0::2] = np.minimum(np.maximum(out[0::2], self.rho_lo), self.rho_hi)
+        out[..., 0::2] = np.minimum(np.maximum(out[..., 0::2], self.rho_lo), self.rho_hi)
         return out
 
     def contains(self, x: np.ndarray) -> bool:
@@ -383,6 +383,45 @@ def assign_slots(slots_enu: np.ndarray, current_enu: np.ndarray) -> tuple[np.nda
     return perm, float(cost[rows, cols].sum())
 
 
+LARGE_LAYER = 64
+"""Above this many UAVs a layer's rotation is matched in angular order
+(:func:`min_transit_rotation`)."""
+
+
+def _cyclic_rotation(formation: Formation, q: int, rho_m: float, current: np.ndarray) -> float:
+    """The rotation of a large layer whose slots, matched to the UAVs in angular order
+    (UAV m of the sorted azimuths to slot (m + s) mod n), are closest in total: every
+    shift s with its best rotation (the circular mean of the offsets), then a bounded
+    refinement of the best one. O(n²) instead of a grid of assignment problems."""
+    layer = formation.layers[q]
+    e1, e2, axis = formation.basis.T
+    d = current - (formation.target_enu_m + layer.offset_m * axis)
+    theta = np.sort(np.arctan2(d @ e2, d @ e1))
+    pos = current[np.argsort(np.arctan2(d @ e2, d @ e1))]
+    n = len(theta)
+    step = ring_step(rho_m, formation.baseline_m) if n > 1 else 0.0
+    slot_k = (np.arange(n)[None, :] + np.arange(n)[:, None]) % n  # (shift, m)
+    off = theta[None, :] - slot_k * step
+    phi = np.arctan2(np.sin(off).sum(axis=1), np.cos(off).sum(axis=1))  # (shift,)
+
+    def cost(p: float, k: np.ndarray) -> float:
+        a = p + k * step
+        slots = formation.target_enu_m + layer.offset_m * axis
+        slots = slots + rho_m * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2)
+        return float(np.sum(np.linalg.norm(slots - pos, axis=1)))
+
+    costs = [cost(float(phi[s]), slot_k[s]) for s in range(n)]
+    best = int(np.argmin(costs))
+    res = minimize_scalar(
+        lambda p: cost(p, slot_k[best]),
+        bounds=(phi[best] - step / 2, phi[best] + step / 2),
+        method="bounded",
+        options={"xatol": 1e-10},
+    )
+    out = float(res.x) if res.fun <= costs[best] else float(phi[best])
+    return float(wrap_angle(out))
+
+
 def min_transit_rotation(
     formation: Formation, q: int, rho_m: float, current_enu: np.ndarray, *, grid: int = 720
 ) -> float:
@@ -390,7 +429,12 @@ def min_transit_rotation(
 
     The cost is piecewise smooth in φ: a grid of ``grid`` angles, then a bounded
     refinement around the best one. ``current_enu`` are the layer's UAV positions ``(n_q, 3)``.
+    Layers of more than ``LARGE_LAYER`` UAVs match slots to UAVs in angular order instead
+    (:func:`_cyclic_rotation`): a grid of assignment problems of that size takes minutes.
     """
+
+    if len(current_enu) > LARGE_LAYER:
+        return _cyclic_rotation(formation, q, rho_m, np.asarray(current_enu, float))
 
     def cost(phi: float) -> float:
         return assign_slots(layer_slots(formation, q, rho_m, phi), current_enu)[1]

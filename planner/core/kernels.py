@@ -1,10 +1,12 @@
-"""Geometry kernels of the objectives: network GDOP and unit GDOPs with their gradients.
+"""Geometry kernels of the objectives: Fisher information, network and unit GDOPs, gradients.
 
-Pure numpy on arrays of slot positions; :mod:`planner.core.objectives` composes them.
-Lines of sight are d = T − S; gradients are with respect to the sensor positions S.
-Network GDOP G = sqrt(tr F⁻¹): dG = −tr(F⁻² dF)/(2G), so with A = F⁻²,
-∂G/∂S_i = ∂_d tr(A F_i(d))/(2G). Unit GDOP (paper eq. 22), exact U = sqrt(σi²Ri² + σj²Rj²)
+Pure numpy on arrays of slot positions; :mod:`planner.core.objectives` and
+:mod:`planner.core.terms` compose them. Lines of sight are d = T − S; gradients are with
+respect to the sensor positions S. Network GDOP G = sqrt(tr F⁻¹), F = Σ_i F_i:
+dG = −tr(F⁻² dF)/(2G), so with A = F⁻², ∂G/∂S_i = ∂_d tr(A F_i(d))/(2G) (the minus of
+∂d/∂S cancels the one of dG). Unit GDOP (paper eq. 22), exact U = sqrt(σi²Ri² + σj²Rj²)
 Ri Rj/|di × dj| or simplified U* = l sqrt(σi² + σj²)/γ², and ∂U/∂S = −U ∂log U/∂d.
+A symmetric 3 × 3 matrix travels as 6 numbers (xx, yy, zz, xy, xz, yz): :func:`sym_pack`.
 """
 
 from __future__ import annotations
@@ -13,7 +15,88 @@ import math
 
 import numpy as np
 
-from planner.core import gdop
+_IJ = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+_ROWS = np.array([i for i, _ in _IJ])
+_COLS = np.array([j for _, j in _IJ])
+
+
+def sym_pack(m: np.ndarray) -> np.ndarray:
+    """Symmetric matrices ``(..., 3, 3)`` as ``(..., 6)``: (xx, yy, zz, xy, xz, yz)."""
+    return np.asarray(m)[..., _ROWS, _COLS]
+
+
+def sym_unpack(v: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`sym_pack`: ``(..., 6)`` → ``(..., 3, 3)``."""
+    v = np.asarray(v, float)
+    out = np.empty((*v.shape[:-1], 3, 3))
+    out[..., _ROWS, _COLS] = v
+    out[..., _COLS, _ROWS] = v
+    return out
+
+
+def sensor_information(
+    d: np.ndarray, sigma: np.ndarray, error_model: str, axis: np.ndarray
+) -> np.ndarray:
+    """Each sensor's own Fisher information F_i ``(M, 3, 3)`` from its line of sight d ``(M, 3)``.
+
+    isotropic: F_i = (R² I − d dᵀ)/(σ² R⁴); azel: F_i = (g_φ g_φᵀ + g_θ g_θᵀ)/σ² (MODEL §3).
+    """
+    d = np.asarray(d, float)
+    s2 = np.asarray(sigma, float) ** 2
+    if error_model == "isotropic":
+        r2 = np.einsum("ij,ij->i", d, d)
+        c = 1.0 / (s2 * r2)
+        out = -(c / r2)[:, None, None] * (d[:, :, None] * d[:, None, :])
+        out[:, [0, 1, 2], [0, 1, 2]] += c[:, None]
+        return out
+    g_phi, g_theta = _azel_rows(d, axis)
+    return (g_phi[:, :, None] * g_phi[:, None, :] + g_theta[:, :, None] * g_theta[:, None, :]) / s2[
+        :, None, None
+    ]
+
+
+def trace_gradient(
+    d: np.ndarray, sigma: np.ndarray, a_mat: np.ndarray, error_model: str, axis: np.ndarray
+) -> np.ndarray:
+    """∂_d tr(A F_i(d)) ``(M, 3)`` of each sensor; A symmetric, ``(3, 3)`` or ``(M, 3, 3)``.
+
+    isotropic: tr(A F_i) = tr A/(σ²R²) − dᵀAd/(σ²R⁴), so
+    ∂_d = −2 tr A d/(σ²R⁴) − 2 A d/(σ²R⁴) + 4 dᵀAd d/(σ²R⁶); azel: complex-step
+    differentiation (exact to rounding).
+    """
+    d = np.asarray(d, float)
+    a = np.broadcast_to(np.asarray(a_mat, float), (len(d), 3, 3))
+    s2 = np.asarray(sigma, float) ** 2
+    if error_model != "isotropic":
+        return _azel_trace_grad(d, np.sqrt(s2), a, axis)
+    r2 = np.einsum("ij,ij->i", d, d)
+    ad = np.einsum("ij,ijk->ik", d, a)
+    dad = np.einsum("ij,ij->i", ad, d)
+    tr_a = a[:, 0, 0] + a[:, 1, 1] + a[:, 2, 2]
+    k = 1.0 / (s2 * r2**2)
+    return (
+        (-2.0 * tr_a * k)[:, None] * d - (2.0 * k)[:, None] * ad + (4.0 * dad * k / r2)[:, None] * d
+    )
+
+
+def gdop_and_weight(info: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """G = sqrt(tr F⁻¹) ``(M,)`` and A = F⁻² ``(M, 3, 3)`` of information matrices ``(M, 3, 3)``.
+
+    Where F is not positive definite (Sylvester's criterion on the leading minors), G is
+    ``inf`` and A is zero.
+    """
+    f = np.asarray(info, float)
+    m1 = f[:, 0, 0]
+    m2 = f[:, 0, 0] * f[:, 1, 1] - f[:, 0, 1] * f[:, 1, 0]
+    det = np.linalg.det(f)
+    ok = (m1 > 0.0) & (m2 > 0.0) & (det > 0.0)
+    g = np.full(len(f), math.inf)
+    a = np.zeros_like(f)
+    if np.any(ok):
+        inv = np.linalg.inv(f[ok])
+        g[ok] = np.sqrt(inv[:, 0, 0] + inv[:, 1, 1] + inv[:, 2, 2])
+        a[ok] = inv @ inv
+    return g, a
 
 
 def network_gdop_and_grad(
@@ -27,72 +110,17 @@ def network_gdop_and_grad(
     """Network GDOP G of sensors ``p`` ``(N, 3)`` and ∂G/∂p ``(N, 3)``.
 
     dG = −trace(F⁻² dF) / (2G); with A = F⁻², ∂G/∂S_i = ∂_d tr(A F_i(d)) / (2G) at
-    d = T − S_i (the minus of ∂d/∂S cancels the one of dG).
+    d = T − S_i.
     """
     d = target - p
-    r2 = np.einsum("ij,ij->i", d, d)
-    s2 = sigma**2
-    if error_model == "isotropic":
-        # F = Σ c_i (I − u_i u_iᵀ), c_i = 1/(σ_i² R_i²)
-        c = 1.0 / (s2 * r2)
-        info = np.eye(3) * c.sum() - np.einsum("i,ij,ik->jk", c / r2, d, d)
-    else:
-        info = gdop.fisher_information(p, target, sigma, error_model, axis)
-    g_val = gdop.gdop_from_information(info)
+    info = sensor_information(d, sigma, error_model, axis).sum(axis=0)
+    g, a = gdop_and_weight(info[None])
+    g_val = float(g[0])
     if not want_grad:
         return g_val, None
     if not math.isfinite(g_val):
         return g_val, np.zeros_like(p)
-    inv = np.linalg.inv(info)
-    a_mat = inv @ inv
-    if error_model == "isotropic":
-        ad = d @ a_mat  # A symmetric
-        dad = np.einsum("ij,ij->i", ad, d)
-        tr_a = float(np.trace(a_mat))
-        # φ(d) = tr A /(σ² R²) − dᵀAd /(σ² R⁴)
-        grad_d = (
-            (-2.0 * tr_a / (s2 * r2**2))[:, None] * d
-            - (2.0 / (s2 * r2**2))[:, None] * ad
-            + (4.0 * dad / (s2 * r2**3))[:, None] * d
-        )
-    else:
-        grad_d = _azel_trace_grad(d, sigma, a_mat, axis)
-    return g_val, grad_d / (2.0 * g_val)
-
-
-def network_gdop_batch(
-    p: np.ndarray, targets: np.ndarray, sigma: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Isotropic network GDOP of many formations ``(M, N, 3)`` and ∂G/∂p ``(M, N, 3)``."""
-    d = targets[:, None, :] - p
-    r2 = np.einsum("mij,mij->mi", d, d)
-    s2 = (sigma**2)[None, :]
-    c = 1.0 / (s2 * r2)
-    info = np.eye(3)[None] * c.sum(axis=1)[:, None, None] - np.einsum(
-        "mi,mij,mik->mjk", c / r2, d, d
-    )
-    eig = np.linalg.eigvalsh(0.5 * (info + np.swapaxes(info, 1, 2)))
-    ok = (eig[:, 0] > eig[:, -1] * 1e-14) & (eig[:, 0] > 0.0)
-    g_val = np.full(len(p), np.inf)
-    grad = np.zeros_like(p)
-    if not np.any(ok):
-        return g_val, grad
-    inv = np.linalg.inv(info[ok])
-    g_val[ok] = np.sqrt(np.sum(1.0 / eig[ok], axis=1))
-    a_mat = inv @ inv
-    dd = d[ok]
-    rr = r2[ok]
-    ss = np.broadcast_to(s2, rr.shape)
-    ad = np.einsum("mij,mjk->mik", dd, a_mat)
-    dad = np.einsum("mij,mij->mi", ad, dd)
-    tr_a = np.trace(a_mat, axis1=1, axis2=2)[:, None]
-    grad_d = (
-        (-2.0 * tr_a / (ss * rr**2))[..., None] * dd
-        - (2.0 / (ss * rr**2))[..., None] * ad
-        + (4.0 * dad / (ss * rr**3))[..., None] * dd
-    )
-    grad[ok] = grad_d / (2.0 * g_val[ok])[:, None, None]
-    return g_val, grad
+    return g_val, trace_gradient(d, sigma, a[0], error_model, axis) / (2.0 * g_val)
 
 
 def unit_kernel(
@@ -126,32 +154,37 @@ def unit_kernel(
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product of ``(N, 3)`` arrays (faster than ``np.cross`` for small N)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape), dtype=np.result_type(a, b))
     out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
     out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
     out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
     return out
 
 
-def _azel_info_trace(d: np.ndarray, sigma: np.ndarray, a_mat: np.ndarray, n: np.ndarray):
-    """tr(A F_i(d)) of the azel model for each row of d (works on complex input)."""
+def _azel_rows(d: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """g_φ = u_⊥/ρ and g_θ = (ρ n − (d·n) u_h)/R² of each row of d (complex input works)."""
     along = d @ n
     horiz = d - along[:, None] * n
     rho = np.sqrt(np.sum(horiz * horiz, axis=1))
     r2 = rho**2 + along**2
     u_h = horiz / rho[:, None]
-    g_phi = np.cross(n, u_h) / rho[:, None]
+    g_phi = _cross(np.broadcast_to(n, u_h.shape), u_h) / rho[:, None]
     g_theta = (rho[:, None] * n - along[:, None] * u_h) / r2[:, None]
-    q_phi = np.einsum("ij,jk,ik->i", g_phi, a_mat, g_phi)
-    q_theta = np.einsum("ij,jk,ik->i", g_theta, a_mat, g_theta)
+    return g_phi, g_theta
+
+
+def _azel_info_trace(d: np.ndarray, sigma: np.ndarray, a_mat: np.ndarray, n: np.ndarray):
+    """tr(A_m F_m(d_m)) of the azel model for each row of d (works on complex input)."""
+    g_phi, g_theta = _azel_rows(d, n)
+    q_phi = np.einsum("ij,ijk,ik->i", g_phi, a_mat, g_phi)
+    q_theta = np.einsum("ij,ijk,ik->i", g_theta, a_mat, g_theta)
     return (q_phi + q_theta) / sigma**2
 
 
 def _azel_trace_grad(d: np.ndarray, sigma: np.ndarray, a_mat: np.ndarray, n: np.ndarray):
     """∂_d tr(A F_i(d)) ``(N, 3)`` by complex-step differentiation (step 1e-20 · |d|)."""
     out = np.empty_like(d)
-    scale = np.linalg.norm(d, axis=1)
-    h = 1e-20 * scale
+    h = 1e-20 * np.linalg.norm(d, axis=1)
     for k in range(3):
         dc = d.astype(complex)
         dc[:, k] += 1j * h

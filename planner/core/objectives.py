@@ -111,7 +111,13 @@ class Problem:
         return self._geo.constraints
 
     @property
-    def _axis(self) -> np.ndarray:
+    def geometry(self) -> SlotGeometry:
+        """The per-slot constants (:class:`planner.core.slots.SlotGeometry`)."""
+        return self._geo
+
+    @property
+    def axis(self) -> np.ndarray:
+        """The layer axis n (ENU unit vector)."""
         return self.formation.basis[:, 2]
 
     @property
@@ -157,82 +163,6 @@ class Problem:
         assert g is not None
         return f, g
 
-    def local_costs_and_gradients(
-        self, uav_ids: list[int], xs: np.ndarray, targets: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """(f_i(x_i), ∇f_i(x_i)) of many nodes at once, each at its own copy and target.
-
-        ``xs`` ``(M, 2(Q+1))``, ``targets`` ``(M, 3)``; returns ``(M,)`` and ``(M, 2(Q+1))``.
-        Vectorised over the nodes (the in-process simulation of large formations uses it);
-        equal to :meth:`local_cost_and_gradient` row by row up to rounding. The ``azel``
-        network GDOP falls back to the row-by-row evaluation.
-        """
-        xs = np.atleast_2d(np.asarray(xs, float))
-        targets = np.atleast_2d(np.asarray(targets, float))
-        if self.objective == "crlb" and self.error_model != "isotropic":
-            pairs = [
-                self.local_cost_and_gradient(i, x, t)
-                for i, x, t in zip(uav_ids, xs, targets, strict=True)
-            ]
-            return np.array([f for f, _ in pairs]), np.array([g for _, g in pairs])
-        geo = self._geo
-        rows = np.array([self.owner_row[i] for i in uav_ids], dtype=int)
-        if self.objective == "paper":
-            return self._paper_batch(uav_ids, rows, xs, targets)
-        p, j_rho, j_phi = geo.slots_batch(xs, self.formation.baseline_m)
-        m = len(rows)
-        dp = np.zeros_like(p)
-        if self.objective == "crlb":
-            costs, g_dp = kernels.network_gdop_batch(p, targets, geo.sigma)
-            costs = costs / self.n_uavs
-            dp += g_dp / self.n_uavs
-        if self.transit_weight > 0.0:
-            now = np.array([self.current_by_id[i] for i in uav_ids])
-            diff = p[np.arange(m), rows] - now
-            costs = costs + self.transit_weight * np.einsum("ij,ij->i", diff, diff)
-            dp[np.arange(m), rows] += 2.0 * self.transit_weight * diff
-        return costs, geo.chain_batch(dp, j_rho, j_phi)
-
-    def _paper_batch(
-        self, uav_ids: list[int], rows: np.ndarray, xs: np.ndarray, targets: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Batched ``paper`` local costs: only the ≤ 3 slots each node's units touch."""
-        geo = self._geo
-        m = len(rows)
-        k = geo.k[rows].astype(int)
-        size = geo.sizes[geo.layer[rows]]
-        # the node's units (row − 1, row) and (row, row + 1) where they exist
-        left = np.stack([rows - 1, rows], axis=1)
-        right = np.stack([rows, rows + 1], axis=1)
-        pairs = np.stack([left, right], axis=1)  # (M, 2, 2)
-        valid = np.stack([k > 0, k < size - 1], axis=1)  # (M, 2)
-        pairs = np.where(valid[..., None], pairs, rows[:, None, None])
-        cols = np.concatenate([pairs.reshape(m, 4), rows[:, None]], axis=1)  # (M, 5)
-        p, j_rho, j_phi = geo.rows_batch(xs, cols, self.formation.baseline_m)
-        t = targets[:, None, :]
-        di = t - p[:, 0:4:2]
-        dj = t - p[:, 1:4:2]
-        sig = geo.sigma
-        si2 = sig[pairs[..., 0]] ** 2
-        sj2 = sig[pairs[..., 1]] ** 2
-        cost, g_i, g_j = kernels.unit_kernel(di, dj, si2, sj2, self.form, self.formation.baseline_m)
-        half = 0.5 * valid
-        with np.errstate(invalid="ignore"):
-            costs = np.sum(np.where(valid, half * cost, 0.0), axis=1)
-        dp = np.zeros_like(p)
-        dp[:, 0:4:2] = np.where(valid[..., None], half[..., None] * g_i, 0.0)
-        dp[:, 1:4:2] = np.where(valid[..., None], half[..., None] * g_j, 0.0)
-        if self.transit_weight > 0.0:
-            now = np.array([self.current_by_id[i] for i in uav_ids])
-            diff = p[:, 4] - now
-            costs = costs + self.transit_weight * np.einsum("ij,ij->i", diff, diff)
-            dp[:, 4] += 2.0 * self.transit_weight * diff
-        q = geo.layer[rows]
-        grads = np.zeros((m, self.dim))
-        grads[np.arange(m), 2 * q] = np.einsum("mkj,mkj->m", dp, j_rho)
-        grads[np.arange(m), 2 * q + 1] = np.einsum("mkj,mkj->m", dp, j_phi)
-        return costs, grads
-
     def global_cost(self, x: np.ndarray, target_enu: np.ndarray | None = None) -> float:
         """Σ_i f_i(x), every node using ``target_enu`` (default: the true target)."""
         return self._global(x, target_enu, want_grad=False)[0]
@@ -249,7 +179,7 @@ class Problem:
         p = fm.slot_positions(np.asarray(x, float), self.formation)
         if self.objective == "crlb":
             return kernels.network_gdop_and_grad(
-                p, t, self._row_sigma(), self.error_model, self._axis, False
+                p, t, self._row_sigma(), self.error_model, self.axis, False
             )[0]
         units = np.array(fm.unit_pairs(self.formation), dtype=int).reshape(-1, 2)
         return float(
@@ -287,7 +217,7 @@ class Problem:
         dp = np.zeros_like(p) if want_grad else None
         if self.objective == "crlb":
             g_val, g_dp = kernels.network_gdop_and_grad(
-                p, t, sig, self.error_model, self._axis, want_grad
+                p, t, sig, self.error_model, self.axis, want_grad
             )
             f = g_val / self.n_uavs
             if dp is not None and g_dp is not None:
@@ -317,7 +247,7 @@ class Problem:
         dp = np.zeros_like(p) if want_grad else None
         if self.objective == "crlb":
             f, g_dp = kernels.network_gdop_and_grad(
-                p, t, sig, self.error_model, self._axis, want_grad
+                p, t, sig, self.error_model, self.axis, want_grad
             )
             if dp is not None and g_dp is not None:
                 dp += g_dp
