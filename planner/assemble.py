@@ -7,8 +7,9 @@ their epoch here, so that a node and the simulation plan the same problem bit fo
 - :func:`build_problem`: formation, σ of every UAV, current positions, objective
   (:func:`planner.core.objectives.make_problem`);
 - :func:`build_schedule`: the base graph and the seeded link model of ``[comm]``;
-- :func:`make_config`: the DSSPA parameters every node shares (step, tolerance, the
-  agreement's hold from the graph's diameter, the preconditioner);
+- :func:`make_config`: the DSSPA parameters every node shares (the global start, the
+  trackers' first totals, the preconditioner and the step, tolerance, the agreement's
+  hold, leader and round budget from the graph's diameter);
 - :func:`without_uavs`: the scenario of the formation that remains after losses;
 - :func:`build_epoch`: all of it for one member set, with the command-line overrides.
 
@@ -27,6 +28,7 @@ from planner.core import dsspa, graphs
 from planner.core import formation as fm
 from planner.core.linkmodel import Outage, SeededLinkModel
 from planner.core.objectives import Problem, make_problem
+from planner.core.start import compute_start
 from planner.errors import ScenarioError
 from planner.scenario import CommSpec, LayerSpec, Scenario, UavSpec, build_formation
 
@@ -55,6 +57,8 @@ class Overrides:
         link_loss: drop probability per link, direction and round (``[comm]``).
         seed: seed of the link drops and the target-estimate noise (``[dsspa].seed``).
         max_rounds: round limit (``[dsspa].max_rounds``).
+        start: ``scan`` (default: the global start) or ``current`` (the UAVs' formation,
+            the paper's start) (:mod:`planner.core.start`).
     """
 
     objective: str | None = None
@@ -64,6 +68,7 @@ class Overrides:
     link_loss: float | None = None
     seed: int | None = None
     max_rounds: int | None = None
+    start: str | None = None
 
 
 @dataclass(frozen=True)
@@ -160,6 +165,13 @@ def build_schedule(
     )
 
 
+REFRESH = {"scan": 1e-2, "current": 1e-4}
+"""How far a copy drifts before its node makes a new model (:class:`~planner.core.dsspa.
+DsspaConfig`'s ``refresh``), by start: from the polished global start a copy moves little
+and a new model (O(N) work) is rarely worth it; from the UAVs' formation the copies travel
+far and the model must follow them."""
+
+
 def make_config(
     scenario: Scenario,
     problem: Problem,
@@ -171,21 +183,44 @@ def make_config(
     tolerance: float | None = None,
     patience: int | None = None,
     hold_rounds: int | None = None,
+    start: str | None = None,
 ) -> dsspa.DsspaConfig:
     """The shared :class:`~planner.core.dsspa.DsspaConfig` of a scenario (the same on
-    every node)."""
+    every node).
+
+    The step is ``alpha0`` (``[dsspa].alpha0``, default 1) times the one the
+    preconditioner chooses (:func:`planner.core.start.preconditioner`); ``start`` selects
+    the common start (``scan``, the default, or ``current``).
+    """
     spec = scenario.dsspa
     rounds = spec.max_rounds if max_rounds is None else max_rounds
+    patience = spec.patience if patience is None else patience
+    scale = spec.alpha0 if alpha0 is None else alpha0
+    first = compute_start(problem, "scan" if start is None else start, scale=scale)
+    span = graphs.propagation(schedule, rounds)
     return dsspa.DsspaConfig(
-        alpha0=spec.alpha0 if alpha0 is None else alpha0,
+        alpha0=scale,
         tolerance=spec.tolerance if tolerance is None else tolerance,
-        patience=spec.patience if patience is None else patience,
+        patience=patience,
         estimate_sigma_m=spec.estimate_sigma_m,
         seed=spec.seed if seed is None else int(seed),
         ack_window=spec.ack_window,
-        hold_rounds=graphs.commit_hold(schedule, rounds) if hold_rounds is None else hold_rounds,
+        hold_rounds=graphs.commit_hold(schedule, rounds, span)
+        if hold_rounds is None
+        else hold_rounds,
         min_separation_m=scenario.min_separation_m,
-        precond=tuple(float(v) for v in dsspa.preconditioner(problem)),
+        precond=tuple(float(v) for v in first.precond),
+        start=tuple(float(v) for v in first.x),
+        fisher0=tuple(float(v) for v in first.model.fisher),
+        fisher_jac=tuple(float(v) for v in first.model.fisher_jac.ravel()),
+        grad0=tuple(float(v) for v in first.model.gradient),
+        hessian=tuple(float(v) for v in first.model.hessian.ravel()),
+        local_curvature=tuple(float(v) for v in first.model.local_curvature),
+        step=tuple(float(v) for v in first.step.ravel()),
+        budget_rounds=graphs.commit_budget(schedule, rounds, patience, span),
+        refresh=REFRESH[first.mode],
+        leader=min(schedule.nodes),
+        start_evaluations=first.evaluations,
     )
 
 
@@ -275,5 +310,7 @@ def build_epoch(
     )
     if number == 0 if check_connectivity is None else check_connectivity:
         graphs.check_joint_connectivity(schedule, rounds)
-    config = make_config(remaining, problem, schedule, seed=overrides.seed, max_rounds=rounds)
+    config = make_config(
+        remaining, problem, schedule, seed=overrides.seed, max_rounds=rounds, start=overrides.start
+    )
     return Epoch(number, ids, remaining, problem, schedule, config, rounds)

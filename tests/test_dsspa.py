@@ -35,6 +35,11 @@ CHORDS = [(1, 3), (1, 4), (1, 5)]
 ONE_WAY = [Outage((k, 1), 0, 10**9, True) for k in (3, 4, 5)]
 
 
+def _terms(grad, cost=0.0):
+    """A node's own terms with a given gradient (and no information matrix)."""
+    return dsspa.Terms(np.array([cost]), np.zeros((1, 6)), np.asarray(grad, float)[None])
+
+
 def _quadratic_consensus(scenario, rounds, naive=False):
     """Minimise Σ_i ½|x − c_i|²_W (optimum: the plain mean of the c_i) over the schedule.
 
@@ -51,9 +56,9 @@ def _quadratic_consensus(scenario, rounds, naive=False):
     optimum = np.mean([centres[i] for i in ids], axis=0)
     weight = np.array([1 / 300.0**2, 1 / 0.4**2])
     config = dsspa.DsspaConfig(
-        alpha0=0.8, precond=tuple(1 / weight), hold_rounds=10**9, tolerance=1e-300
+        alpha0=0.5, precond=tuple(1 / weight), hold_rounds=10**9, tolerance=1e-300, trust=1.0
     )
-    states = {i: dsspa.init_state(problem, i) for i in ids}
+    states = {i: dsspa.init_state(problem, i, config=config) for i in ids}
     naive_x = {i: np.array(x0) for i in ids}
     outbox: dict[int, dsspa.Message] = {}
     for t in range(rounds):
@@ -66,13 +71,13 @@ def _quadratic_consensus(scenario, rounds, naive=False):
             ]
             if naive:
                 v = np.mean([naive_x[i]] + [m.x for m in inbox], axis=0)
-                naive_x[i] = v - config.alpha(t) * (v - centres[i])
+                naive_x[i] = v - config.alpha0 / np.sqrt(t + 1) * (v - centres[i])
                 new[i] = dsspa.Message(i, t, naive_x[i], {}, (), False, None, False)
             else:
                 fused = dsspa.fuse(states[i], inbox, t, problem=problem)
                 grad = weight * (fused.v - centres[i])
                 states[i], new[i] = dsspa.advance(
-                    fused, grad, 0.0, t, problem=problem, config=config
+                    fused, _terms(grad), t, problem=problem, config=config
                 )
         outbox = new
     final = naive_x if naive else {i: states[i].x for i in ids}
@@ -82,21 +87,20 @@ def _quadratic_consensus(scenario, rounds, naive=False):
     return float(np.max(np.abs(mean - optimum) / spread)), worst
 
 
-def test_unbiased_with_links_down_in_one_direction_only():
-    """Known optimum: the plain mean of the centres. The nodes' mean estimate reaches it;
-    each node's own copy is off by O(α(t)) (heterogeneous local costs), shrinking with t.
-    Row-stochastic averaging over the same round graphs settles on a weighted mean."""
+def test_exact_with_links_down_in_one_direction_only():
+    """Known optimum: the plain mean of the centres. With gradient tracking and a constant
+    step every node's own copy reaches it (heterogeneous local costs notwithstanding);
+    row-stochastic averaging over the same round graphs settles on a weighted mean."""
     scenario = _exp1_with(RING + CHORDS, ONE_WAY, p=0.3)
-    bias, worst = _quadratic_consensus(scenario, 1500)
-    naive_bias, _ = _quadratic_consensus(scenario, 1500, naive=True)
-    assert bias < 0.02, bias
-    assert worst < 0.2, worst
-    assert naive_bias > 10 * bias, (naive_bias, bias)
+    bias, worst = _quadratic_consensus(scenario, 400)
+    naive_bias, _ = _quadratic_consensus(scenario, 400, naive=True)
+    assert worst < 1e-9, worst
+    assert naive_bias > 0.01 and naive_bias > 1e6 * bias, (naive_bias, bias)
 
 
-def test_unbiased_under_random_asymmetric_loss_only():
-    bias, _ = _quadratic_consensus(_exp1_with(RING + CHORDS, (), p=0.3), 1500)
-    assert bias < 0.02
+def test_exact_under_random_asymmetric_loss_only():
+    bias, worst = _quadratic_consensus(_exp1_with(RING + CHORDS, (), p=0.3), 400)
+    assert worst < 1e-9 and bias < 1e-9
 
 
 def test_mass_is_conserved_without_loss():
@@ -110,7 +114,7 @@ def test_mass_is_conserved_without_loss():
         i: problem.x_init + np.array([rng.uniform(-100, 100), rng.uniform(-0.1, 0.1)]) for i in ids
     }
     config = dsspa.DsspaConfig(precond=(1.0, 1.0), hold_rounds=10**9)
-    states = {i: dsspa.init_state(problem, i, x0[i]) for i in ids}
+    states = {i: dsspa.init_state(problem, i, x0[i], config=config) for i in ids}
     outbox = {}
     for t in range(200):
         new = {}
@@ -118,7 +122,7 @@ def test_mass_is_conserved_without_loss():
             inbox = [outbox[j] for j in schedule.neighbours(i) if j in outbox]
             fused = dsspa.fuse(states[i], inbox, t, problem=problem)
             states[i], new[i] = dsspa.advance(
-                fused, np.zeros(2), 0.0, t, problem=problem, config=config
+                fused, _terms(np.zeros(2)), t, problem=problem, config=config
             )
         outbox = new
     mean = np.mean([x0[i] for i in ids], axis=0)
@@ -134,7 +138,7 @@ def test_rotations_fuse_on_the_circle():
     rho = problem.x_init[0]
     x0 = {i: np.array([rho, math.pi - 0.01 if i % 2 else -math.pi + 0.01]) for i in schedule.nodes}
     config = dsspa.DsspaConfig(precond=(1.0, 1.0), hold_rounds=10**9)
-    states = {i: dsspa.init_state(problem, i, x0[i]) for i in schedule.nodes}
+    states = {i: dsspa.init_state(problem, i, x0[i], config=config) for i in schedule.nodes}
     outbox = {}
     for t in range(300):
         new = {}
@@ -142,7 +146,7 @@ def test_rotations_fuse_on_the_circle():
             inbox = [outbox[j] for j in schedule.neighbours(i) if j in outbox]
             fused = dsspa.fuse(states[i], inbox, t, problem=problem)
             states[i], new[i] = dsspa.advance(
-                fused, np.zeros(2), 0.0, t, problem=problem, config=config
+                fused, _terms(np.zeros(2)), t, problem=problem, config=config
             )
         outbox = new
     for s in states.values():
@@ -170,8 +174,8 @@ def test_running_average_follows_the_paper_weights():
     scenario = load_scenario(SCENARIOS / "paper-exp1.toml")
     problem = build_problem(scenario, objective="crlb")
     schedule = assemble.build_schedule(scenario)
-    cfg = assemble.make_config(scenario, problem, schedule)
-    states = {i: dsspa.init_state(problem, i) for i in schedule.nodes}
+    cfg = assemble.make_config(scenario, problem, schedule, start="current")
+    states = {i: dsspa.init_state(problem, i, config=cfg) for i in schedule.nodes}
     outbox: dict[int, dsspa.Message] = {}
     history = []
     for t in range(12):
@@ -182,13 +186,9 @@ def test_running_average_follows_the_paper_weights():
         outbox = new
         history.append(np.array(states[1].ratio))
     # x̂(t) = Σ_{s=1}^{t−1} s x(s) / S(t), S(t) = t(t − 1)/2; x(s) is produced by round s − 1
-    # (x(s): radii clipped, rotations unwrapped so that the average is taken on the circle)
-    c = problem.constraints
-    ws = []
-    for h in history:
-        w = np.array(h)
-        w[0::2] = np.clip(w[0::2], c.rho_lo, c.rho_hi)
-        ws.append(w)
+    # (x(s): radii in the box, rotations unwrapped so that the average is taken on the circle)
+    assert len({tuple(h) for h in history}) > 5  # the copies move (from the UAVs' formation)
+    ws = history
     t = len(ws) + 1
     num = sum(s * w for s, w in enumerate(ws, start=1))
     expected = problem.project(num / (t * (t - 1) / 2))
@@ -198,7 +198,7 @@ def test_running_average_follows_the_paper_weights():
 def _run_through_json(problem, schedule, config, rounds):
     """The simulation loop with every message serialised and parsed, as over the mesh."""
     ids = schedule.nodes
-    states = {i: dsspa.init_state(problem, i) for i in ids}
+    states = {i: dsspa.init_state(problem, i, config=config) for i in ids}
     outbox: dict[int, bytes] = {}
     for t in range(rounds):
         new = {}
@@ -226,35 +226,30 @@ def test_json_round_trip_reproduces_the_in_process_run_bit_for_bit(noise_m):
     problem = build_problem(scenario, objective="crlb")
     schedule = assemble.build_schedule(scenario, drop_probability=0.3, seed=5)
     config = dataclasses.replace(
-        assemble.make_config(scenario, problem, schedule, seed=5), estimate_sigma_m=noise_m
+        assemble.make_config(scenario, problem, schedule, seed=5, max_rounds=300),
+        estimate_sigma_m=noise_m,
     )
-    rounds = 400 if noise_m == 0.0 else 120
-    direct = sm.simulate(problem, schedule, config, max_rounds=rounds, record=False)
-    if noise_m == 0.0:
-        assert direct.converged
+    direct = sm.simulate(problem, schedule, config, max_rounds=300, record=False)
+    assert direct.converged  # noisy: at the round budget, which fits the round limit
     states = _run_through_json(problem, schedule, config, direct.rounds)
     for i, s in states.items():
         assert s.agreement.committed == direct.states[i].agreement.committed
-        assert np.array_equal(s.x, direct.states[i].x)
-        assert np.array_equal(s.z, direct.states[i].z)
+        for name in ("x", "z", "s", "h"):
+            assert np.array_equal(getattr(s, name), getattr(direct.states[i], name)), name
 
 
 def test_message_body_is_validated():
     problem = build_problem(load_scenario(SCENARIOS / "paper-exp1.toml"))
+    share = dsspa.Share(np.array([1.0, 2.0]), 0.5, np.arange(6.0) * 1e-7, np.array([3.0, -4.0]))
     msg = dsspa.Message(
-        3,
-        4,
-        np.array([1000.0, 0.5]),
-        {2: dsspa.Share(np.array([1.0, 2.0]), 0.5)},
-        (2, 4),
-        False,
-        ag.Proposal(1, (1, 2)),
-        False,
+        3, 4, np.array([1000.0, 0.5]), {2: share}, (2, 4), False, ag.Proposal(1, (1, 2)), False
     )
     body = json.loads(json.dumps(msg.to_body()))
     back = dsspa.Message.from_body(3, 4, body, problem.dim)
     assert back.best == msg.best and back.heard == msg.heard
-    assert np.array_equal(back.shares[2].z, msg.shares[2].z)
+    for name in ("z", "f", "g"):
+        assert np.array_equal(getattr(back.shares[2], name), getattr(share, name))
+    good = body["shares"]["2"]
     for bad in (
         {**body, "extra": 1},
         {**body, "x": [1.0]},
@@ -262,7 +257,11 @@ def test_message_body_is_validated():
         {**body, "heard": ["a"]},
         {**body, "converged": 1},
         {**body, "best": {"proposer": 1, "plan": [1.5, 2]}},
-        {**body, "shares": {"2": {"z": [1.0, 2.0]}}},
+        {**body, "shares": {"2": {"z": [1.0, 2.0], "y": 0.5}}},  # no trackers
+        {**body, "shares": {"2": {**good, "f": [0.0] * 5}}},  # information: 6 numbers
+        {**body, "shares": {"2": {**good, "g": [0.0, float("inf")]}}},
+        {**body, "shares": {"2": {**good, "extra": 1}}},
+        {**body, "shares": {"x": good}},
     ):
         with pytest.raises(ValueError):
             dsspa.Message.from_body(3, 4, bad, problem.dim)
@@ -272,8 +271,8 @@ def test_stale_duplicate_and_future_messages_are_ignored():
     scenario = _exp1_with(RING)
     problem = build_problem(scenario)
     cfg = dsspa.DsspaConfig(precond=(1.0, 1.0))
-    a = dsspa.init_state(problem, 1)
-    b = dsspa.init_state(problem, 2)
+    a = dsspa.init_state(problem, 1, config=cfg)
+    b = dsspa.init_state(problem, 2, config=cfg)
     b, mb0 = dsspa.step(b, [], 0, problem=problem, config=cfg)
     a, _ = dsspa.step(a, [mb0], 1, problem=problem, config=cfg)
     once = dsspa.fuse(a, [mb0], 2, problem=problem)  # already absorbed: ignored

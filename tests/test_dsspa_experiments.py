@@ -80,16 +80,21 @@ def test_crlb_objective_matches_the_centralised_reference(name, sigma, loss):
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    ("failing", "at_round"),
-    [(5, 20), (1, 45)],  # a follower early; the smallest id around its own proposal
+    ("failing", "at_round", "loss"),
+    # a follower early; the leader before it could propose (the others fall back on the
+    # round budget); the leader just after proposing (its proposal is forwarded)
+    [(5, 3, 0.3), (1, 4, 0.0), (1, 11, 0.3)],
 )
-def test_a_node_failing_mid_run_does_not_stop_the_others(failing, at_round):
+def test_a_node_failing_mid_run_does_not_stop_the_others(failing, at_round, loss):
     sc = _load("paper-exp3")
     run = sm.run_scenario(
-        sc, objective="crlb", link_loss=0.3, failures=[(failing, at_round)], record=False
+        sc, objective="crlb", link_loss=loss, failures=[(failing, at_round)], record=False
     )
     assert failing not in run.result.alive
     _check_one_plan(run.result, sc.min_separation_m)
+    if failing == 1 and at_round < 10:
+        assert run.result.plan.proposer != 1
+        assert run.result.commit_round > run.config.budget_rounds
     ref = _reference_gdop("paper-exp3", 0.01)
     assert run.problem.gdop_m(run.result.x) <= ref * 1.01
 

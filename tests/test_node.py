@@ -191,7 +191,11 @@ def _member_bodies(scenario: Scenario, uid: int) -> tuple[dict, dict]:
     """A malformed state body and a well-formed one of a foreign epoch, from ``uid``."""
     epoch = build_epoch(scenario)
     _, msg = dsspa.step(
-        dsspa.init_state(epoch.problem, uid), [], 0, problem=epoch.problem, config=epoch.config
+        dsspa.init_state(epoch.problem, uid, config=epoch.config),
+        [],
+        0,
+        problem=epoch.problem,
+        config=epoch.config,
     )
     good = StateMessage(msg, epoch.members).to_body()
     malformed = {**good, "shares": "not an object"}
@@ -266,7 +270,7 @@ def test_a_smaller_member_list_is_followed_and_the_node_left_out_fails_clearly(t
     async def announce(f: Formation) -> None:
         await f.until(lambda f: all(f.status(i).round >= 3 for i in f.ids))
         for uid in members:  # each one's true first message of the smaller epoch
-            state = dsspa.init_state(epoch.problem, uid)
+            state = dsspa.init_state(epoch.problem, uid, config=epoch.config)
             _, msg = dsspa.step(state, [], 0, problem=epoch.problem, config=epoch.config)
             bus = f.nodes[uid].bus
             assert bus is not None

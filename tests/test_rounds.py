@@ -89,7 +89,7 @@ def test_done_once_every_neighbour_committed_or_finished(schedule):
 
 
 def test_the_state_body_round_trips_and_is_validated():
-    share = Share(np.array([1.0, 2.0]), 0.5)
+    share = Share(np.array([1.0, 2.0]), 0.5, np.zeros(6), np.array([0.5, -0.5]))
     msg = Message(
         3, 4, np.array([1000.0, 0.5]), {2: share}, (2, 4), True, ag.Proposal(1, (1, 2)), True
     )
@@ -116,7 +116,7 @@ def test_the_state_body_round_trips_and_is_validated():
 def test_the_simulation_counts_the_bytes_a_node_sends():
     scenario = load_scenario(SCENARIOS / "paper-exp1.toml")
     epoch = assemble.build_epoch(scenario)
-    state = dsspa.init_state(epoch.problem, 1)
+    state = dsspa.init_state(epoch.problem, 1, config=epoch.config)
     _, msg = dsspa.step(state, [], 0, problem=epoch.problem, config=epoch.config)
     body = StateMessage(msg, epoch.members).to_body()
     assert body_size(body) > body_size(msg.to_body()) + len('"epoch":[1,2,3,4,5,6]')

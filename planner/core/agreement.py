@@ -2,25 +2,30 @@
 
 Protocol (runs inside every DSSPA round, carried by the ``best`` field of each message):
 
-1. A node that has converged, and has not yet heard of any proposal, *proposes* its own
-   estimate, quantised canonically (:func:`quantise`: radii in integer micrometres,
-   wrapped rotations in integer nanoradians). A proposal is fixed once made.
+1. A node that has converged (or reached the round budget, :mod:`planner.core.dsspa`) and
+   has not yet heard of any proposal may *propose* its own estimate, quantised canonically
+   (:func:`quantise`: radii in integer micrometres, wrapped rotations in integer
+   nanoradians), if its plan keeps the minimum separation (:func:`plan_is_separated`).
+   Up to the budget round B only the *leader* (the epoch's smallest member id) may
+   propose; after B everybody may. A proposal is fixed once made.
 2. Every node keeps as ``best`` the proposal of the smallest proposer id it has seen (its
    own or any message's ``best``) and forwards it in every message (flooding).
-3. A node *commits* ``best`` once it has stayed unchanged for ``hold`` rounds and the
-   node has converged itself (or, if it has not, after 3·``hold`` rounds). With
-   ``hold = 2·D·h`` (D the diameter of the communication graph, h the number of rounds
-   within which every link delivers at least once: 1 without loss, else the window W;
-   :func:`planner.core.graphs.commit_hold`) every proposal reaches every node within D·h
-   rounds, and no node proposes once a proposal has reached it, so every competing
-   proposal exists within D·h rounds of the first and has reached everyone D·h rounds
-   later: all nodes commit the same one, at most D·h + 3·hold rounds after the first
-   node converged. A committed node that later sees a different ``best`` records a conflict
-   (never expected; tests assert it stays false).
+3. A node commits ``best`` at once if it is the leader's; any other proposal once it has
+   stayed unchanged for ``hold`` rounds and the node has converged itself (or, if it has
+   not, after 3·``hold`` rounds).
 
-The committed plan is the dequantised integers, so it is identical on every node; its
-UAV positions keep every pair at least the minimum separation apart (checked before a node
-proposes, :func:`plan_is_separated`).
+Why every node commits the same plan. The leader proposes, if at all, by round B and
+nobody else before B + 1; its proposal reaches every node within D·h rounds (D the
+diameter, h the rounds within which every link delivers once:
+:func:`planner.core.graphs.commit_hold`). A later proposal p can make a node commit only
+after hold = 2·D·h rounds, at round ≥ B + 1 + 2·D·h, when that node already holds the
+leader's, whose id is the smallest of all: it commits the leader's, as everybody who
+committed at once. Without a leader's proposal (it failed, or its plan was not separated)
+every competing proposal exists within D·h rounds of the first and has reached everyone
+D·h rounds later, so the hold rule alone gives one plan. A committed node that later sees a
+different ``best`` records a conflict (never expected; tests assert it stays false).
+
+The committed plan is the dequantised integers, so it is identical on every node.
 """
 
 from __future__ import annotations
@@ -72,12 +77,17 @@ class AgreementState:
 
 def quantise(x: np.ndarray) -> tuple[int, ...]:
     """Canonical integer form of x: ρ → round(ρ / 1 µm), φ → round(wrap(φ) / 1 nrad)."""
-    x = np.asarray(x, float)
-    out: list[int] = []
-    for q in range(len(x) // 2):
-        out.append(round(float(x[2 * q]) / RHO_QUANTUM_M))
-        out.append(round(math.remainder(float(x[2 * q + 1]), 2.0 * math.pi) / PHI_QUANTUM_RAD))
-    return tuple(out)
+    return tuple(int(v) for v in quantise_rows(np.asarray(x, float)[None])[0])
+
+
+def quantise_rows(xs: np.ndarray) -> np.ndarray:
+    """:func:`quantise` of every row of ``xs`` ``(M, n)`` → int64 ``(M, n)`` (half to even,
+    elementwise: a row gives the same integers alone or in a stack)."""
+    xs = np.asarray(xs, float)
+    out = np.empty(xs.shape, dtype=np.int64)
+    out[:, 0::2] = np.rint(xs[:, 0::2] / RHO_QUANTUM_M)
+    out[:, 1::2] = np.rint(fm.wrap_angle(xs[:, 1::2]) / PHI_QUANTUM_RAD)
+    return out
 
 
 def dequantise(plan: tuple[int, ...]) -> np.ndarray:
@@ -94,11 +104,43 @@ def plan_is_separated(
     x: np.ndarray,
     min_separation_m: float,
 ) -> bool:
-    """True if the UAV positions of plan x keep every pair ≥ ``min_separation_m`` apart."""
-    pos = fm.order_slots_for_uavs(formation, x, current_by_id)
-    ids = tuple(sorted(pos))
-    d, _, _ = fm.min_separation(np.array([pos[i] for i in ids]))
+    """True if the UAV positions of plan x keep every pair ≥ ``min_separation_m`` apart.
+
+    Closed form first: two UAVs of different layers are at least their layers' axial gap
+    apart, and two of one ring at least min(l, 2ρ sin(g/2)) apart, g = 2π − (n − 1)Δ the
+    gap that closes the ring (every other pair of slots is a whole number of steps Δ
+    apart, no closer than one). Only when that bound is below the minimum are the
+    positions compared pair by pair.
+    """
+    if min_separation_bound(formation, x) >= min_separation_m:
+        return True
+    slots = fm.slot_positions(np.asarray(x, float), formation)
+    d, _, _ = fm.min_separation(slots)
     return d >= min_separation_m
+
+
+def min_separation_bound(formation: fm.Formation, x: np.ndarray) -> float:
+    """A lower bound on the closest pair of plan x (see :func:`plan_is_separated`)."""
+    x = np.asarray(x, float)
+    offsets = np.sort([layer.offset_m for layer in formation.layers])
+    bound = float(np.min(np.diff(offsets))) if len(offsets) > 1 else math.inf
+    base = formation.baseline_m
+    for q, layer in enumerate(formation.layers):
+        if layer.size < 2:
+            continue
+        rho = float(x[2 * q])
+        step = fm.ring_step(rho, base)
+        gap = 2.0 * math.pi - (layer.size - 1) * step
+        if gap < 0.0:  # the ring overlaps itself by more than a turn: no cheap bound
+            return 0.0
+        bound = min(bound, base, 2.0 * rho * math.sin(min(gap, math.pi) / 2.0))
+    return bound
+
+
+def may_propose(node: int, round: int, *, leader: int | None, budget: int) -> bool:
+    """Whether ``node`` may propose in ``round``: the leader up to the budget round, anyone
+    after it (everyone at any time when there is no leader)."""
+    return leader is None or (node == leader) == (round <= budget)
 
 
 def update(
@@ -109,19 +151,22 @@ def update(
     hold: int,
     *,
     converged: bool = True,
+    leader: int | None = None,
 ) -> AgreementState:
     """One round of the agreement.
 
     Args:
         state: the node's agreement state after the previous round.
         heard: the ``best`` proposals of the messages absorbed this round.
-        own: this node's proposal if it may propose now (converged, plan separated), else
-            ``None``; ignored once the node has proposed or heard of a proposal.
+        own: this node's proposal if it may propose now (converged, plan separated, its
+            turn: :func:`may_propose`), else ``None``; ignored once the node has proposed
+            or heard of a proposal.
         round: the current round.
         hold: rounds ``best`` must stay unchanged before committing.
         converged: whether this node has converged; a node that has not waits up to
             ``3·hold`` rounds (so that its own estimate is close to the plan it commits),
             then commits anyway.
+        leader: the proposer whose proposal is committed at once (None: none is).
     """
     proposal = state.proposal
     if proposal is None and own is not None and state.best is None and not heard:
@@ -134,7 +179,7 @@ def update(
     if (
         committed is None
         and best is not None
-        and ((waited >= hold and converged) or waited >= 3 * hold)
+        and (best.proposer == leader or (waited >= hold and converged) or waited >= 3 * hold)
     ):
         committed, commit_round = best, round
     if committed is not None and best != committed:

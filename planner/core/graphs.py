@@ -27,6 +27,10 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import shortest_path
+
 from planner.core.linkmodel import SeededLinkModel
 from planner.errors import ScenarioError
 
@@ -120,29 +124,45 @@ def unreachable(nodes: Iterable[int], edges: Iterable[tuple[int, int]]) -> list[
 
 
 def diameter(nodes: Iterable[int], edges: Iterable[tuple[int, int]]) -> int:
-    """Hop diameter of the undirected graph on ``nodes``; raises if disconnected."""
+    """Hop diameter of the undirected graph on ``nodes``; raises if disconnected.
+
+    Exact, by iFUB (Crescenzi et al. 2013, "On computing the diameter of real-world
+    undirected graphs"): breadth-first search (scipy's compiled one) from a central node u
+    found by a double sweep, then from the nodes at each distance i from u, farthest first;
+    nodes closer than i have eccentricity ≤ 2(i − 1), so once a found eccentricity exceeds
+    that the diameter is known. A few searches instead of N on the shipped graphs.
+    """
     ns = sorted(set(nodes))
-    adj: dict[int, set[int]] = {i: set() for i in ns}
-    for a, b in edges:
-        if a in adj and b in adj:
-            adj[a].add(b)
-            adj[b].add(a)
-    best = 0
-    for s in ns:
-        dist = {s: 0}
-        frontier = [s]
-        while frontier:
-            nxt = []
-            for u in frontier:
-                for v in adj[u]:
-                    if v not in dist:
-                        dist[v] = dist[u] + 1
-                        nxt.append(v)
-            frontier = nxt
-        if len(dist) != len(ns):
-            raise ScenarioError("comm.edges", f"the base graph is not connected (from {s})")
-        best = max(best, *dist.values())
-    return best
+    n = len(ns)
+    if n <= 1:
+        return 0
+    index = {v: k for k, v in enumerate(ns)}
+    pairs = [(index[a], index[b]) for a, b in edges if a in index and b in index and a != b]
+    rows = np.array([a for a, _ in pairs] + [b for _, b in pairs], dtype=int)
+    cols = np.array([b for _, b in pairs] + [a for a, _ in pairs], dtype=int)
+    graph = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+
+    def far(sources: list[int]) -> np.ndarray:
+        return np.atleast_2d(shortest_path(graph, unweighted=True, indices=sources))
+
+    first = far([0])[0]
+    if not np.all(np.isfinite(first)):
+        raise ScenarioError("comm.edges", f"the base graph is not connected (from {ns[0]})")
+    a = int(np.argmax(first))
+    from_a = far([a])[0]
+    b = int(np.argmax(from_a))
+    from_b = far([b])[0]
+    half = int(from_a[b]) // 2  # u: a node halfway between a and b
+    u = int(np.flatnonzero((from_a == half) & (from_a + from_b == from_a[b]))[0])
+    from_u = far([u])[0]
+    lower = int(max(from_a.max(), from_u.max()))
+    for level in range(int(from_u.max()), 0, -1):
+        fringe = np.flatnonzero(from_u == level)
+        for start in range(0, len(fringe), 256):
+            lower = max(lower, int(far(list(fringe[start : start + 256])).max()))
+        if lower > 2 * (level - 1):
+            return lower
+    return lower
 
 
 def survivors(schedule: Schedule, round: int) -> tuple[int, ...]:
@@ -217,11 +237,43 @@ def hop_delay(schedule: Schedule) -> int:
     return 1 if lossless else schedule.window
 
 
-def commit_hold(schedule: Schedule, rounds: int) -> int:
-    """The agreement's hold 2·D·h: D the base-graph diameter among the survivors at
-    ``rounds``, h = :func:`hop_delay` (a proposal crosses a link within h rounds)."""
+def propagation(schedule: Schedule, rounds: int) -> int:
+    """D·h: D the hop diameter of the surviving base graph at ``rounds``, h =
+    :func:`hop_delay`; a message flooded from any node reaches every node within D·h
+    rounds."""
     alive = survivors(schedule, max(rounds - 1, 0))
-    return 2 * hop_delay(schedule) * max(1, diameter(alive, schedule.edges))
+    return hop_delay(schedule) * max(1, diameter(alive, schedule.edges))
+
+
+def commit_hold(schedule: Schedule, rounds: int, span: int | None = None) -> int:
+    """The agreement's hold 2·D·h (:func:`propagation`, or ``span`` if given)."""
+    return 2 * (propagation(schedule, rounds) if span is None else span)
+
+
+BUDGET_SPANS = 20
+"""The round budget in propagation times D·h (:func:`commit_budget`)."""
+
+
+def commit_budget(schedule: Schedule, rounds: int, patience: int, span: int | None = None) -> int:
+    """The round budget B from which every node counts as converged (:mod:`planner.core.dsspa`):
+    ``BUDGET_SPANS`` · D · h + patience (:func:`propagation`, or ``span`` if given). Never
+    later than rounds − 3·D·h − 3, so that the commit that follows B (within D·h rounds for
+    the leader's proposal, 3·D·h for a fallback's) still falls inside the round limit."""
+    span = propagation(schedule, rounds) if span is None else span
+    return max(0, min(BUDGET_SPANS * span + patience, rounds - 3 * span - 3))
+
+
+def cut_nodes(schedule: Schedule, last_round: int) -> tuple[int, ...]:
+    """Survivors that the links of the last window (rounds ≤ ``last_round``) do not join to
+    the smallest survivor both ways: the nodes a run that did not commit was cut from."""
+    alive = survivors(schedule, last_round)
+    if not alive:
+        return ()
+    union: set[tuple[int, int]] = set()
+    for t in range(max(0, last_round - schedule.window + 1), last_round + 1):
+        union |= schedule.round_graph(t)
+    two_way = [(a, b) for a, b in union if (b, a) in union]
+    return tuple(unreachable(alive, two_way))
 
 
 def reconnecting_edges(

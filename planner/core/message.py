@@ -8,7 +8,9 @@ and the node count. The envelope around it (mission, sender, round, seq, tag) is
 
 Body (compact JSON, every number finite)::
 
-    {"x": [n floats], "shares": {"<receiver>": {"z": [n floats], "y": float}, ...},
+    {"x": [n floats],
+     "shares": {"<receiver>": {"z": [n floats], "y": float, "f": [6 floats],
+                               "g": [n floats]}, ...},
      "heard": [ids], "converged": bool,
      "best": null | {"proposer": id, "plan": [n ints]}, "committed": bool,
      "epoch": [member ids], "final": bool}
@@ -18,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -27,16 +29,37 @@ from planner.core import agreement as ag
 
 MESSAGE_KEYS = frozenset({"x", "shares", "heard", "converged", "best", "committed"})
 """The fields of :meth:`Message.to_body`."""
+SHARE_KEYS = frozenset({"z", "y", "f", "g"})
+"""The fields of one share."""
+FISHER_SIZE = 6
+"""Length of a share's ``f``: a symmetric 3 × 3 information matrix (xx, yy, zz, xy, xz, yz)."""
 STATE_KEYS = MESSAGE_KEYS | {"epoch", "final"}
 """The fields of a ``state`` body (:meth:`StateMessage.to_body`)."""
 
 
 @dataclass(frozen=True)
 class Share:
-    """Running sums σ_{j→i} of the mass j has ever sent to i: vector part and weight."""
+    """Running sums σ_{j→i} of the mass j has ever sent to i (push-sum with running sums).
+
+    Attributes:
+        z: the decision mass ``(n,)``.
+        y: the weight.
+        f: the Fisher-information tracker's mass, packed ``(6,)`` (zero for ``paper``).
+        g: the gradient tracker's mass ``(n,)``.
+    """
 
     z: np.ndarray
     y: float
+    f: np.ndarray = field(default_factory=lambda: np.zeros(FISHER_SIZE))
+    g: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.g is None:
+            object.__setattr__(self, "g", np.zeros_like(np.asarray(self.z, float)))
+
+    def to_body(self) -> dict[str, Any]:
+        assert self.g is not None
+        return {"z": list(self.z), "y": self.y, "f": list(self.f), "g": list(self.g)}
 
 
 @dataclass(frozen=True)
@@ -67,7 +90,7 @@ class Message:
         """JSON-ready body (``x`` first-class, as the mesh wire format expects)."""
         return {
             "x": list(self.x),
-            "shares": {str(k): {"z": list(s.z), "y": s.y} for k, s in sorted(self.shares.items())},
+            "shares": {str(k): s.to_body() for k, s in sorted(self.shares.items())},
             "heard": list(self.heard),
             "converged": self.converged,
             "best": None
@@ -94,18 +117,25 @@ class Message:
         if dim is None:
             dim = len(x) if isinstance(x, list) and x else -1
 
-        def vec(v: Any, what: str) -> tuple[float, ...]:
-            if not isinstance(v, list) or len(v) != dim:
-                raise ValueError(f"{what} must be a list of {dim} numbers")
-            return tuple(_finite(e, what) for e in v)
+        def vec(v: Any, what: str, size: int = dim) -> np.ndarray:
+            if not isinstance(v, list) or len(v) != size:
+                raise ValueError(f"{what} must be a list of {size} numbers")
+            return np.array([_finite(e, what) for e in v], dtype=float)
 
         shares: dict[int, Share] = {}
         if not isinstance(body["shares"], dict):
             raise ValueError("shares must be an object")
         for k, s in body["shares"].items():
-            if not isinstance(s, dict) or set(s) != {"z", "y"}:
-                raise ValueError("a share must be {z, y}")
-            shares[int(k)] = Share(np.array(vec(s["z"], "share z")), _finite(s["y"], "share y"))
+            if not isinstance(s, dict) or set(s) != SHARE_KEYS:
+                raise ValueError("a share must be {z, y, f, g}")
+            if not (isinstance(k, str) and k.isdigit()):
+                raise ValueError("a share's receiver must be an id")
+            shares[int(k)] = Share(
+                vec(s["z"], "share z"),
+                _finite(s["y"], "share y"),
+                vec(s["f"], "share f", FISHER_SIZE),
+                vec(s["g"], "share g"),
+            )
         heard = body["heard"]
         if not isinstance(heard, list) or not all(_is_int(h) for h in heard):
             raise ValueError("heard must be a list of ids")
@@ -114,7 +144,7 @@ class Message:
         return cls(
             sender=sender,
             round=round,
-            x=np.array(vec(x, "x")),
+            x=vec(x, "x"),
             shares=shares,
             heard=tuple(int(h) for h in heard),
             converged=body["converged"],

@@ -104,7 +104,7 @@ class EpochRunner:
         """Run one epoch until it commits, changes, or the node is stopped."""
         book = self._begin(epoch)
         problem, config = epoch.problem, epoch.config
-        state = dsspa.init_state(problem, self.me)
+        state = dsspa.init_state(problem, self.me, config=config)
         state, msg = dsspa.step(state, [], 0, problem=problem, config=config)
         carried, self._carry = self._carry, []
         if carried:  # messages of this epoch that arrived while the last one ended
@@ -224,8 +224,7 @@ class EpochRunner:
         st = self.status
         st.round = t
         st.local_cost = state.local_cost
-        target = dsspa.target_estimate(epoch.problem, epoch.config, self.me, t)
-        self.last_x = (state.x, target)
+        self.last_x = (state.x, dsspa.node_target(state))
         st.disagreement = state.disagreement
         st.converged = state.converged
         st.rejected = self.rejections()

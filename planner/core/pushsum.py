@@ -1,0 +1,67 @@
+"""Push-sum arithmetic shared by the node step and the vectorised simulation.
+
+Elementwise numpy on one node ``(n,)`` or a stack ``(M, n)``: the relative distance of two
+decision vectors, fusion of rotations on the circle, and the descent of the decision mass
+with its trust region and the box.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planner.core.formation import ConstraintSet, wrap_angle
+
+_TWO_PI = 2.0 * math.pi
+
+
+def distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Relative distance of each row of ``a`` ``(..., n)`` to ``b``:
+    max_q max(|Δρ_q| / ρ_q, |wrap(Δφ_q)|), ρ_q the larger of the two radii (an angle
+    difference of ε rad moves a UAV by ερ, so both terms are relative displacements)."""
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    ra, rb = a[..., 0::2], b[..., 0::2]
+    d_rho = np.abs(ra - rb) / np.maximum(np.abs(ra), np.abs(rb))
+    d_phi = np.abs(wrap_angle(a[..., 1::2] - b[..., 1::2]))
+    return np.maximum(d_rho.max(axis=-1), d_phi.max(axis=-1))
+
+
+def distance(a: np.ndarray, b: np.ndarray) -> float:
+    """The largest of :func:`distances` (a single vector or a stack ``(k, n)``)."""
+    return float(np.max(distances(a, b), initial=0.0))
+
+
+def unwrap_shares(dz: np.ndarray, dy: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Received mass increments ``dz`` ``(..., n)`` with their rotations unwrapped to within
+    π of the receiver's own ``ref`` ``(..., n)`` (where dy > 0): fusion on the circle."""
+    dz = np.array(dz, float)
+    dy = np.asarray(dy, float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ang = dz[..., 1::2] / dy[..., None]
+    off = ang - ref[..., 1::2]
+    bad = (dy[..., None] > 0.0) & (np.abs(off) > math.pi)
+    if np.any(bad):
+        fixed = ref[..., 1::2] + np.remainder(off + math.pi, _TWO_PI) - math.pi
+        dz[..., 1::2] = np.where(bad, fixed * dy[..., None], dz[..., 1::2])
+    return dz
+
+
+def descend(
+    z: np.ndarray, y: np.ndarray, step: np.ndarray, c: ConstraintSet, trust: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The decision mass after a step of its ratio by −``step`` ``(..., n)``: returns
+    (mass, ratio).
+
+    The step is shortened to move the ratio by at most ``trust`` (:func:`distances`), then
+    the radii of the ratio are clipped to the box and the mass follows: z ← y · Ω_ρ(z/y − s d).
+    """
+    y = np.asarray(y, float)[..., None]
+    ratio = z / y
+    far = distances(ratio - step, ratio)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shrink = np.where(far > trust, trust / far, 1.0)
+    ratio = ratio - shrink[..., None] * step
+    ratio[..., 0::2] = np.minimum(np.maximum(ratio[..., 0::2], c.rho_lo), c.rho_hi)
+    return y * ratio, ratio
