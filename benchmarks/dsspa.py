@@ -62,7 +62,7 @@ PAPER = {6: "paper-exp1", 9: "paper-exp2", 19: "paper-exp3"}
 
 def synthetic_toml(n: int, *, per_layer: int | None = None, seed: int = 0) -> str:
     """TOML text of a synthetic n-UAV scenario (see the module doc)."""
-    per = per_layer or (10 if n <= 100 else 100)
+    per = per_layer or max(10, n // 10)
     counts = [per] * (n // per) + ([n % per] if n % per else [])
     if counts[-1] < 3 and len(counts) > 1:
         counts[-2] += counts.pop()

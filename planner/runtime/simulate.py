@@ -22,7 +22,9 @@ from planner.core import agreement as ag
 from planner.core import dsspa, graphs
 from planner.core.message import StateMessage
 from planner.core.objectives import Problem
+from planner.core.pushsum import distance as pushsum_distance
 from planner.core.status import Status
+from planner.runtime.fleet import Fleet
 from planner.runtime.rounds import RoundBook, body_size
 from planner.scenario import Scenario
 
@@ -89,6 +91,9 @@ class SimulationResult:
             (:class:`~planner.core.message.StateMessage`, as a node sends them), only
             counted when ``count_bytes``.
         traces: per-round records, or ``None`` when ``record`` is off.
+        cut: when nothing was committed, the survivors the last window's links did not
+            join to the smallest survivor (empty otherwise: then the round limit was the
+            reason).
     """
 
     status: int
@@ -105,6 +110,7 @@ class SimulationResult:
     messages: int
     message_bytes: int
     traces: Traces | None = field(default=None, repr=False)
+    cut: tuple[int, ...] = ()
 
     @property
     def converged(self) -> bool:
@@ -139,36 +145,35 @@ def simulate(
         record: keep per-round :class:`Traces` (costs an extra global-cost evaluation per
             node and round).
         progress: callback, every ``progress_every`` rounds and at the end.
-        x0_by_id: initial copy of each node (default ``problem.x_init`` for all).
+        x0_by_id: initial copy of each node (default: the config's start for all).
         count_bytes: measure the JSON size of delivered messages.
-        batch: evaluate all nodes' gradients in one vectorised call
-            (:meth:`~planner.core.objectives.Problem.local_costs_and_gradients`) between the two
-            phases of the step (:func:`~planner.core.dsspa.fuse`,
-            :func:`~planner.core.dsspa.advance`)
-            instead of calling :func:`~planner.core.dsspa.step` per node. Same mathematics,
-            rounding may differ in the last bits; default: on from 64 nodes.
+        batch: step all nodes as arrays (:class:`planner.runtime.fleet.Fleet`) instead of
+            calling :func:`~planner.core.dsspa.step` per node (what the onboard node runs).
+            Same mathematics, rounding may differ in the last bits; default: on from 64
+            nodes.
     """
     if batch is None:
         batch = len(schedule.nodes) >= 64
     ids = schedule.nodes
-    net = _Network(problem, schedule, config, x0_by_id, count_bytes=count_bytes)
+    net: _Network | _Vectorised = (_Vectorised if batch else _Network)(
+        problem, schedule, config, x0_by_id, count_bytes=count_bytes
+    )
     rec = _Recorder(problem, config, ids) if record else None
     first_conv = all_conv = -1
     rounds = 0
     for t in range(max_rounds):
         rounds = t + 1
         alive = [i for i in ids if schedule.alive(i, t)]
-        loc = net.step(t, alive, batch=batch)
-        states = net.states
-        n_conv = sum(states[i].converged for i in alive)
-        n_comm = sum(states[i].agreement.committed is not None for i in alive)
-        dis = _spread([states[i].x for i in alive])
+        loc = net.step(t, alive)
+        xs, conv, comm, targets = net.view(alive)
+        n_conv, n_comm = int(conv.sum()), int(comm.sum())
+        dis = float(pushsum_distance(xs, xs[0])) if len(xs) > 1 else 0.0
         if n_conv and first_conv < 0:
             first_conv = t
         if alive and n_conv == len(alive) and all_conv < 0:
             all_conv = t
         if rec is not None:
-            rec.add(t, alive, states, loc, dis, n_conv, n_comm)
+            rec.add(alive, xs, targets, loc, dis, n_conv, n_comm)
         if progress is not None and (t % progress_every == 0):
             progress(t, n_conv, n_comm, dis)
         if alive and n_comm == len(alive):
@@ -191,7 +196,10 @@ class _Network:
         self.problem, self.schedule, self.config = problem, schedule, config
         ids = self.ids = schedule.nodes
         self.states = {
-            i: dsspa.init_state(problem, i, None if x0_by_id is None else x0_by_id[i]) for i in ids
+            i: dsspa.init_state(
+                problem, i, None if x0_by_id is None else x0_by_id[i], config=config
+            )
+            for i in ids
         }
         self.books = {i: RoundBook(i, schedule.neighbours(i), schedule) for i in ids}
         self.outbox: dict[int, dsspa.Message] = {}
@@ -214,32 +222,71 @@ class _Network:
                 self.nbytes += self._sizes[key]
         return book.inbox(t)
 
-    def step(self, t: int, alive: list[int], *, batch: bool) -> np.ndarray:
+    def step(self, t: int, alive: list[int]) -> np.ndarray:
         """Step every alive node through round t; return their local costs by column."""
         problem, config, states, col = self.problem, self.config, self.states, self.col
         new_out: dict[int, dsspa.Message] = {}
         loc = np.full(len(self.ids), math.nan)
-        fused: dict[int, dsspa.Fused] = {}
         for i in alive:
             inbox = self.inbox(i, t)
-            if not batch:
-                states[i], new_out[i] = dsspa.step(
-                    states[i], inbox, t, problem=problem, config=config
-                )
-                loc[col[i]] = states[i].local_cost
-            else:
-                fused[i] = dsspa.fuse(states[i], inbox, t, problem=problem)
-        if batch and alive:
-            vs = np.array([fused[i].v for i in alive])
-            targets = np.array([dsspa.target_estimate(problem, config, i, t) for i in alive])
-            costs, grads = problem.local_costs_and_gradients(alive, vs, targets)
-            for k, i in enumerate(alive):
-                states[i], new_out[i] = dsspa.advance(
-                    fused[i], grads[k], float(costs[k]), t, problem=problem, config=config
-                )
-                loc[col[i]] = states[i].local_cost
+            states[i], new_out[i] = dsspa.step(states[i], inbox, t, problem=problem, config=config)
+            loc[col[i]] = states[i].local_cost
         self.outbox = new_out
         return loc
+
+    def view(self, alive: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(copies, converged, committed, targets in use) of the alive nodes."""
+        st = self.states
+        xs = np.array([st[i].x for i in alive]).reshape(len(alive), self.problem.dim)
+        conv = np.array([st[i].converged for i in alive], bool)
+        comm = np.array([st[i].agreement.committed is not None for i in alive], bool)
+        targets = np.array([dsspa.node_target(st[i]) for i in alive]).reshape(len(alive), 3)
+        return xs, conv, comm, targets
+
+    def final_states(self) -> dict[int, dsspa.NodeState]:
+        return self.states
+
+
+class _Vectorised:
+    """:class:`~planner.runtime.fleet.Fleet` behind the interface of :class:`_Network`."""
+
+    def __init__(
+        self,
+        problem: Problem,
+        schedule: graphs.Schedule,
+        config: dsspa.DsspaConfig,
+        x0_by_id: dict[int, np.ndarray] | None,
+        *,
+        count_bytes: bool,
+    ) -> None:
+        self.fleet = Fleet(problem, schedule, config, x0_by_id, count_bytes=count_bytes)
+        self.ids, self.schedule = schedule.nodes, schedule
+        self.col = {i: k for k, i in enumerate(self.ids)}
+
+    @property
+    def delivered(self) -> int:
+        return self.fleet.delivered
+
+    @property
+    def nbytes(self) -> int:
+        return self.fleet.nbytes
+
+    def _mask(self, alive: list[int]) -> np.ndarray:
+        mask = np.zeros(len(self.ids), bool)
+        mask[[self.col[i] for i in alive]] = True
+        return mask
+
+    def step(self, t: int, alive: list[int]) -> np.ndarray:
+        return self.fleet.step(t, self._mask(alive))
+
+    def view(self, alive: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        f = self.fleet
+        k = self._mask(alive)
+        t = f.target_sum[k] / np.maximum(1, f.stepped[k] + 1)[:, None]
+        return f.x[k], f.converged[k], f.agreement.committed[k] >= 0, t
+
+    def final_states(self) -> dict[int, dsspa.NodeState]:
+        return self.fleet.states()
 
 
 class _Recorder:
@@ -252,9 +299,9 @@ class _Recorder:
 
     def add(
         self,
-        t: int,
         alive: list[int],
-        states: dict[int, dsspa.NodeState],
+        xs: np.ndarray,
+        targets: np.ndarray,
         loc: np.ndarray,
         dis: float,
         n_conv: int,
@@ -262,10 +309,9 @@ class _Recorder:
     ) -> None:
         gest = np.full(len(self.ids), math.nan)
         gtrue = np.full(len(self.ids), math.nan)
-        for i in alive:
-            target = dsspa.target_estimate(self.problem, self.config, i, t)
-            gest[self.col[i]] = self.problem.global_cost(states[i].x, target)
-            gtrue[self.col[i]] = self.problem.global_cost(states[i].x)
+        for k, i in enumerate(alive):
+            gest[self.col[i]] = self.problem.global_cost(xs[k], targets[k])
+            gtrue[self.col[i]] = self.problem.global_cost(xs[k])
         for row, value in zip(self.rows, (loc, gest, gtrue, dis, n_conv, n_comm), strict=True):
             row.append(value)
 
@@ -284,14 +330,14 @@ class _Recorder:
 
 
 def _result(
-    net: _Network,
+    net: _Network | _Vectorised,
     rounds: int,
     first_conv: int,
     all_conv: int,
     rec: _Recorder | None,
     progress: Progress | None,
 ) -> SimulationResult:
-    states = net.states
+    states = net.final_states()
     alive_end = tuple(i for i in net.ids if net.schedule.alive(i, rounds - 1))
     commits = {i: states[i].agreement.committed for i in alive_end}
     plans = {c for c in commits.values() if c is not None}
@@ -313,9 +359,16 @@ def _result(
     )
     if progress is not None:
         progress(rounds - 1, sum(states[i].converged for i in alive_end), len(plans), disagreement)
+    cut = graphs.cut_nodes(net.schedule, rounds - 1) if status == NOT_COMMITTED else ()
+    message = status.message
+    if cut:
+        message += (
+            f"; the graph is cut: UAVs {list(cut)} had no two-way link to UAV "
+            f"{min(alive_end)} in the last {net.schedule.window} rounds"
+        )
     return SimulationResult(
         status=status,
-        message=status.message,
+        message=message,
         rounds=rounds,
         x=x,
         plan=plan,
@@ -328,13 +381,8 @@ def _result(
         messages=net.delivered,
         message_bytes=net.nbytes,
         traces=None if rec is None else rec.traces(),
+        cut=cut,
     )
-
-
-def _spread(xs: list[np.ndarray]) -> float:
-    if len(xs) < 2:
-        return 0.0
-    return max(dsspa.distance(x, xs[0]) for x in xs[1:])
 
 
 # --- from a scenario -------------------------------------------------------------------------
