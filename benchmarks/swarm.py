@@ -5,9 +5,10 @@
 
 For each scenario (6, 9 and 19 UAVs by default) it runs ``parallax swarm``'s engine and
 prints: time from all nodes joined to all plans committed, rounds to commit, messages and
-bytes each node sent per round, and the whole run's wall time (process start-up, mission
-uploads and shutdown included). The machine is shared and noisy: read medians, not
-single runs.
+bytes each node sent per round, the whole run's wall time (process start-up, mission
+uploads and shutdown included), and whether every run's committed plan equals, bit for
+bit, the one ``parallax plan`` commits in process for the same flags (``same``). The
+machine is shared and noisy: read medians, not single runs.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ import sys
 from pathlib import Path
 
 from planner.apps.swarm import SwarmOptions, run_swarm
+from planner.runtime.simulate import run_scenario
+from planner.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -36,13 +39,17 @@ def main(argv: list[str] | None = None) -> int:
     print("per node per round: sent messages/bytes, received messages/bytes, decoded messages")
     print(
         f"{'scenario':<12} {'UAVs':>4} {'runs':>4} {'joined→committed s':>19} "
-        f"{'rounds':>6} {'sent':>10} {'received':>14} {'decoded':>7} {'wall s':>7}"
+        f"{'rounds':>6} {'sent':>10} {'received':>14} {'decoded':>7} {'wall s':>7} same"
     )
     failures = 0
     for name in args.scenarios:
         path = ROOT / "sitl_configs" / "scenarios" / f"{name}.toml"
         j2c, rounds, msgs, nbytes, walls, n = [], [], [], [], [], 0
-        rmsgs, rbytes, decoded = [], [], []
+        rmsgs, rbytes, decoded, same = [], [], [], []
+        expected = run_scenario(
+            load_scenario(path), objective=args.objective, link_loss=args.link_loss, record=False
+        ).result.x
+        assert expected is not None
         for _ in range(args.repeat):
             res = run_swarm(
                 path,
@@ -62,6 +69,7 @@ def main(argv: list[str] | None = None) -> int:
             rmsgs.append(res.traffic["received_messages_per_node_per_round"])
             rbytes.append(res.traffic["received_bytes_per_node_per_round"])
             decoded.append(res.traffic["decoded_messages_per_node_per_round"])
+            same.append(res.plan is not None and res.plan["x"] == [float(v) for v in expected])
         if not j2c:
             continue
         spread = f"{statistics.median(j2c):.2f} ({min(j2c):.2f}–{max(j2c):.2f})"
@@ -70,7 +78,8 @@ def main(argv: list[str] | None = None) -> int:
         got = f"{med(rmsgs):.1f}/{med(rbytes):.0f}"
         print(
             f"{name:<12} {n:>4} {len(j2c):>4} {spread:>19} {med(rounds):>6.0f} "
-            f"{sent:>10} {got:>14} {med(decoded):>7.1f} {med(walls):>7.1f}"
+            f"{sent:>10} {got:>14} {med(decoded):>7.1f} {med(walls):>7.1f} "
+            f"{'yes' if all(same) else 'NO'}"
         )
     return 1 if failures else 0
 

@@ -383,43 +383,23 @@ def assign_slots(slots_enu: np.ndarray, current_enu: np.ndarray) -> tuple[np.nda
     return perm, float(cost[rows, cols].sum())
 
 
-LARGE_LAYER = 64
-"""Above this many UAVs a layer's rotation is matched in angular order
-(:func:`min_transit_rotation`)."""
-
-
-def _cyclic_rotation(formation: Formation, q: int, rho_m: float, current: np.ndarray) -> float:
-    """The rotation of a large layer whose slots, matched to the UAVs in angular order
-    (UAV m of the sorted azimuths to slot (m + s) mod n), are closest in total: every
-    shift s with its best rotation (the circular mean of the offsets), then a bounded
-    refinement of the best one. O(n²) instead of a grid of assignment problems."""
+def _grid_costs(
+    formation: Formation, q: int, rho_m: float, current: np.ndarray, angles: np.ndarray
+) -> np.ndarray:
+    """The minimum-transit cost of layer q at every rotation of ``angles`` ``(G,)``: the
+    slots of every rotation at once, one assignment problem per rotation."""
     layer = formation.layers[q]
-    e1, e2, axis = formation.basis.T
-    d = current - (formation.target_enu_m + layer.offset_m * axis)
-    theta = np.sort(np.arctan2(d @ e2, d @ e1))
-    pos = current[np.argsort(np.arctan2(d @ e2, d @ e1))]
-    n = len(theta)
-    step = ring_step(rho_m, formation.baseline_m) if n > 1 else 0.0
-    slot_k = (np.arange(n)[None, :] + np.arange(n)[:, None]) % n  # (shift, m)
-    off = theta[None, :] - slot_k * step
-    phi = np.arctan2(np.sin(off).sum(axis=1), np.cos(off).sum(axis=1))  # (shift,)
-
-    def cost(p: float, k: np.ndarray) -> float:
-        a = p + k * step
-        slots = formation.target_enu_m + layer.offset_m * axis
-        slots = slots + rho_m * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2)
-        return float(np.sum(np.linalg.norm(slots - pos, axis=1)))
-
-    costs = [cost(float(phi[s]), slot_k[s]) for s in range(n)]
-    best = int(np.argmin(costs))
-    res = minimize_scalar(
-        lambda p: cost(p, slot_k[best]),
-        bounds=(phi[best] - step / 2, phi[best] + step / 2),
-        method="bounded",
-        options={"xatol": 1e-10},
-    )
-    out = float(res.x) if res.fun <= costs[best] else float(phi[best])
-    return float(wrap_angle(out))
+    step = ring_step(rho_m, formation.baseline_m) if layer.size > 1 else 0.0
+    a = angles[:, None] + step * np.arange(layer.size)[None, :]
+    e1, e2, n = formation.basis.T
+    centre = formation.target_enu_m + layer.offset_m * n
+    slots = centre + rho_m * (np.cos(a)[..., None] * e1 + np.sin(a)[..., None] * e2)
+    dist = np.linalg.norm(current[None, :, None, :] - slots[:, None, :, :], axis=3)
+    out = np.empty(len(angles))
+    for g, c in enumerate(dist):
+        rows, cols = linear_sum_assignment(c)
+        out[g] = c[rows, cols].sum()
+    return out
 
 
 def min_transit_rotation(
@@ -429,18 +409,13 @@ def min_transit_rotation(
 
     The cost is piecewise smooth in φ: a grid of ``grid`` angles, then a bounded
     refinement around the best one. ``current_enu`` are the layer's UAV positions ``(n_q, 3)``.
-    Layers of more than ``LARGE_LAYER`` UAVs match slots to UAVs in angular order instead
-    (:func:`_cyclic_rotation`): a grid of assignment problems of that size takes minutes.
     """
-
-    if len(current_enu) > LARGE_LAYER:
-        return _cyclic_rotation(formation, q, rho_m, np.asarray(current_enu, float))
 
     def cost(phi: float) -> float:
         return assign_slots(layer_slots(formation, q, rho_m, phi), current_enu)[1]
 
     angles = np.linspace(-math.pi, math.pi, grid, endpoint=False)
-    costs = np.array([cost(a) for a in angles])
+    costs = _grid_costs(formation, q, rho_m, np.atleast_2d(current_enu), angles)
     best = float(angles[int(np.argmin(costs))])
     width = 2.0 * math.pi / grid
     res = minimize_scalar(

@@ -47,6 +47,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.optimize import minimize_scalar
 
 from planner.core import formation as fm
 from planner.core import gdop, kernels
@@ -274,13 +275,53 @@ class Problem:
 # --- building -------------------------------------------------------------------------------
 
 
+LARGE_LAYER = 64
+"""Above this many UAVs a layer's initial rotation is matched in angular order
+(:func:`cyclic_rotation`): a grid of assignment problems of a thousand UAVs takes minutes."""
+
+
+def cyclic_rotation(formation: fm.Formation, q: int, rho_m: float, current: np.ndarray) -> float:
+    """The rotation of a large layer whose slots, matched to the UAVs in angular order
+    (UAV m of the sorted azimuths to slot (m + s) mod n), are closest in total: every
+    shift s with its best rotation (the circular mean of the offsets), then a bounded
+    refinement of the best one. O(n²) instead of a grid of assignment problems."""
+    layer = formation.layers[q]
+    e1, e2, axis = formation.basis.T
+    d = current - (formation.target_enu_m + layer.offset_m * axis)
+    theta = np.sort(np.arctan2(d @ e2, d @ e1))
+    pos = current[np.argsort(np.arctan2(d @ e2, d @ e1))]
+    n = len(theta)
+    step = fm.ring_step(rho_m, formation.baseline_m) if n > 1 else 0.0
+    slot_k = (np.arange(n)[None, :] + np.arange(n)[:, None]) % n  # (shift, m)
+    off = theta[None, :] - slot_k * step
+    phi = np.arctan2(np.sin(off).sum(axis=1), np.cos(off).sum(axis=1))  # (shift,)
+
+    def cost(p: float, k: np.ndarray) -> float:
+        a = p + k * step
+        slots = formation.target_enu_m + layer.offset_m * axis
+        slots = slots + rho_m * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2)
+        return float(np.sum(np.linalg.norm(slots - pos, axis=1)))
+
+    costs = [cost(float(phi[s]), slot_k[s]) for s in range(n)]
+    best = int(np.argmin(costs))
+    res = minimize_scalar(
+        lambda p: cost(p, slot_k[best]),
+        bounds=(phi[best] - step / 2, phi[best] + step / 2),
+        method="bounded",
+        options={"xatol": 1e-10},
+    )
+    out = float(res.x) if res.fun <= costs[best] else float(phi[best])
+    return float(fm.wrap_angle(out))
+
+
 def initial_decision(
     formation: fm.Formation, current_by_id: dict[int, np.ndarray], *, grid: int = 720
 ) -> np.ndarray:
     """The common initial decision x_init from the UAVs' current positions.
 
     ρ_q = the layer's mean distance from the target axis, clipped to [ρ_lo,q, ρ_hi,q];
-    φ_q = the minimum-transit rotation of the layer at that radius.
+    φ_q = the minimum-transit rotation of the layer at that radius (in angular order above
+    ``LARGE_LAYER`` UAVs).
     """
     x = np.empty(formation.dim)
     e1, e2, _ = formation.basis.T
@@ -291,7 +332,10 @@ def initial_decision(
         rho = float(np.clip(rho, layer.rho_lo_m, layer.rho_hi_m))
         g = grid if layer.size <= 30 else max(90, grid // 4)
         x[2 * q] = rho
-        x[2 * q + 1] = fm.min_transit_rotation(formation, q, rho, cur, grid=g)
+        if layer.size > LARGE_LAYER:
+            x[2 * q + 1] = cyclic_rotation(formation, q, rho, cur)
+        else:
+            x[2 * q + 1] = fm.min_transit_rotation(formation, q, rho, cur, grid=g)
     return x
 
 

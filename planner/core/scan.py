@@ -97,7 +97,7 @@ def _rotated(info: np.ndarray, phi: np.ndarray) -> np.ndarray:
     rot = np.zeros((len(phi), 3, 3))
     rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1] = c, -s, s, c
     rot[:, 2, 2] = 1.0
-    return np.einsum("hij,...jk,hlk->...hil", rot, info, rot)
+    return rot @ np.asarray(info)[..., None, :, :] @ np.swapaxes(rot, 1, 2)
 
 
 def _trace_inverse(m: np.ndarray) -> np.ndarray:

@@ -81,6 +81,7 @@ class Node:
         self._stop = asyncio.Event()
         self._publisher = StatusPublisher(self.status, options.status_period_s)
         self._start_enu: list[float] | None = None
+        self._ready: Epoch | None = None  # epoch 0, built while the others join
 
     # -- public --------------------------------------------------------------------
 
@@ -132,6 +133,8 @@ class Node:
             if own_position is None:
                 raise PlannerError("position_source is 'vehicle' but no vehicle is configured")
             self._start_enu = [float(v) for v in own_position]
+        if self._start_enu is None:  # the first epoch needs no peer: build it before joining
+            self._ready = self._build_epoch(None)
         if not await self._join():
             return
         current = None
@@ -190,13 +193,7 @@ class Node:
         """
         assert self.runner is not None
         while not self._stop.is_set():
-            epoch = build_epoch(
-                self.scenario,
-                self.membership.members,
-                self.membership.epoch_number,
-                self.options.overrides,
-                current_by_id=current,
-            )
+            epoch, self._ready = self._build_epoch(current), None
             outcome = await self.runner.run(epoch)
             if outcome is Outcome.COMMITTED:
                 return epoch
@@ -205,6 +202,15 @@ class Node:
             if outcome is Outcome.EXCLUDED:
                 raise PlannerError(f"UAV {self.me} was left out of the formation by its peers")
         return None
+
+    def _build_epoch(self, current: dict[int, np.ndarray] | None) -> Epoch:
+        """The epoch of the current members (the one built before joining if it is that)."""
+        ready, m = self._ready, self.membership
+        if ready is not None and (ready.members, ready.number) == (m.members, m.epoch_number):
+            return ready
+        return build_epoch(
+            self.scenario, m.members, m.epoch_number, self.options.overrides, current_by_id=current
+        )
 
     async def _commit_and_upload(self, epoch: Epoch) -> None:
         assert self.runner is not None and self.runner.commit_state is not None
