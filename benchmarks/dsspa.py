@@ -1,45 +1,36 @@
-"""DSSPA benchmark: rounds and wall time to commit, bytes per node per round, baselines.
+"""DSSPA benchmark: the figures of issue 9, printed as Markdown tables, in one run.
 
-    .venv/bin/python benchmarks/dsspa.py [--sizes 6 19 100 1000] [--objective paper crlb]
-        [--compare-sizes 6 19] [--profile N]
+    .venv/bin/python benchmarks/dsspa.py [--sections optimum noise scale compare]
+        [--sizes 19 100 1000 10000] [--compare-sizes 19 100 1000] [--random 24]
+        [--profile N]
 
-For N = 6 and 19 the paper's scenarios (``paper-exp1``, ``paper-exp3``) are used; for
-larger N a synthetic scenario is generated as TOML text and parsed by the scenario module:
-layers of equal count 1.5 km apart along the first axis from 25 km, UAVs scattered near a
-ring of 1.3 ρ_lo, and a connected mesh — a ring in every layer, two seeded random chords
-per UAV inside its layer, and every UAV linked to the UAV at the same angular position in
-the next layer (1.5 km away). With only every tenth UAV linked across layers the `paper`
-objective's copies mix so slowly that 100 UAVs commit (through the agreement's fallback)
-with copies still 20 % apart; one cross-layer link per UAV fixes that.
+Sections (each a table; see docs/benchmarks.md for what was measured and how to read it):
 
-Figures printed per (N, objective), DSSPA in process with no link loss, traces off:
+- ``optimum``: every shipped scenario, ``crlb``, link loss 0 and 0.3, seeds 1–3, and
+  ``--random`` random layered scenarios (``tests/randomlayers.py``): the committed plan's
+  network GDOP over the centralised reference's (``solve_reference``), rounds to commit.
+- ``noise``: ``estimate_sigma_m`` 10 and 50 m at 19 UAVs, both objectives: rounds to
+  commit, the round budget, the plan's cost over the reference's.
+- ``scale``: in-process runs of ``--sizes`` UAVs (``benchmarks/synthetic.py``), both
+  objectives: wall time to build the epoch (start, model, step, graph) and to simulate
+  until every node committed, rounds, the arrays' time per node and round, the onboard
+  per-node step (what one UAV computes per round, timed on a sample of nodes) and the
+  JSON size of their state messages.
+- ``compare``: DSSPA, PSO and MA against the reference at ``--compare-sizes`` UAVs
+  (``crlb``), with fair counts: every PSO/MA objective evaluation, and for DSSPA what
+  every vehicle computes before round 0 (scan, polish, model: ``config.start_evaluations``)
+  plus one local evaluation per vehicle and round, all in units of one global-cost
+  evaluation (N sensors); per vehicle and in total; wall time.
 
-- rounds: rounds until every node has committed the same plan and the first round at
-  which every node had converged (its own step and its disagreement with its neighbours
-  under the tolerance for ``patience`` rounds); committing takes a further hold
-  (:func:`planner.core.graphs.commit_hold`) in which the best proposal must stay unchanged;
-- wall: wall time of the whole simulation to commit (all N nodes, one process), per
-  round, and of a second run stopped at the round every node had converged;
-- bytes/node/round: JSON size of the message a node sends per round
-  (``Message.to_body``, compact separators; one broadcast per node per round): the mean
-  over every message delivered in the run, and the mean and largest over all nodes'
-  round-5 messages (before any plan proposal is attached);
-- the committed plan's network GDOP against the centralised reference.
-
-The comparison (``--compare-sizes``) measures, in the same run, how many iterations, cost
-evaluations and how much wall time DSSPA, PSO and the mayfly algorithm need to bring the
-true global cost within ``--accuracy`` (relative) of the centralised reference. DSSPA's
-wall time to that accuracy is a second run stopped at the round the traced run reached it.
-This is a script that prints figures, not a timed test.
+A script that prints figures, not a timed test.
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import dataclasses
 import io
-import itertools
-import json
 import math
 import pstats
 import sys
@@ -48,302 +39,285 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from randomlayers import random_scenario
+from synthetic import SCENARIOS, scenario_for
+
 from planner import assemble
-from planner.assemble import build_problem
+from planner.core import dsspa
 from planner.core.baselines.mayfly import solve_mayfly
 from planner.core.baselines.pso import solve_pso
 from planner.core.baselines.reference import solve_reference
-from planner.runtime.simulate import run_scenario
-from planner.scenario import Scenario, load_scenario, parse_scenario
+from planner.core.message import StateMessage
+from planner.runtime.fleet import Fleet
+from planner.runtime.rounds import body_size
+from planner.runtime.simulate import run_scenario, simulate
+from planner.scenario import load_scenario
 
-SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"
-PAPER = {6: "paper-exp1", 9: "paper-exp2", 19: "paper-exp3"}
+SHIPPED = ["paper-exp1", "paper-exp2", "paper-exp3", "altitude-exp1", "altitude-exp2"]
+SHIPPED += ["altitude-exp3"]
 
 
-def synthetic_toml(n: int, *, per_layer: int | None = None, seed: int = 0) -> str:
-    """TOML text of a synthetic n-UAV scenario (see the module doc)."""
-    per = per_layer or max(10, n // 10)
-    counts = [per] * (n // per) + ([n % per] if n % per else [])
-    if counts[-1] < 3 and len(counts) > 1:
-        counts[-2] += counts.pop()
-    rng = np.random.default_rng(seed)
-    base = 1000.0
-    target = np.array([10000.0, 10000.0, 10000.0])
-    rho_lo = [base / (2.0 * math.sin(math.pi / c)) if c > 2 else base / 2 for c in counts]
-    rho_hi = 1.6 * max(rho_lo) + 2000.0
-    lines = [
-        "[mission]",
-        f'name = "synthetic-{n}"',
-        f'description = "Synthetic benchmark: {n} UAVs in {len(counts)} layers 1.5 km apart."',
-        "origin = { lat_deg = 47.397742, lon_deg = 8.545594, alt_m = 488.0 }",
-        "",
-        "[target]",
-        "enu_m = [10000.0, 10000.0, 10000.0]",
-        "",
-        "[formation]",
-        'layer_axis = "east"',
-        "safe_separation_m = 1500.0",
-        f"baseline_m = {base}",
-        "min_separation_m = 100.0",
-        f"rho_hi_m = {rho_hi:.1f}",
-        'error_model = "isotropic"',
-        "sigma_rad = 0.01",
-        "",
-    ]
-    ids_by_layer: list[list[int]] = []
-    uid = 1
-    for c in counts:
-        ids_by_layer.append(list(range(uid, uid + c)))
-        uid += c
-    for q, ids in enumerate(ids_by_layer):
-        lines += [
-            "[[formation.layers]]",
-            f"offset_m = {25000.0 + 1500.0 * q:.1f}",
-            f"uav_ids = [{', '.join(map(str, ids))}]",
-            "",
+def _table(header: list[str]) -> None:
+    print("| " + " | ".join(header) + " |")
+    print("| " + " | ".join("---" for _ in header) + " |")
+
+
+def _row(cells: list[object]) -> None:
+    print("| " + " | ".join(str(c) for c in cells) + " |", flush=True)
+
+
+# --- optimum ------------------------------------------------------------------------------
+
+
+def section_optimum(random_count: int) -> None:
+    print("\n## The committed plan against the centralised optimum (crlb)\n")
+    _table(["scenario", "loss", "seeds", "GDOP / reference (worst)", "rounds to commit"])
+    for name in SHIPPED:
+        sc = load_scenario(SCENARIOS / f"{name}.toml")
+        ref = None
+        for loss in (0.0, 0.3):
+            ratios, rounds = [], []
+            for seed in (1, 2, 3):
+                run = run_scenario(sc, objective="crlb", link_loss=loss, seed=seed, record=False)
+                if ref is None:
+                    ref = solve_reference(run.problem, seed=0).gdop_m
+                ok = run.result.converged
+                ratios.append(run.problem.gdop_m(run.result.x) / ref if ok else math.inf)
+                rounds.append(run.result.rounds)
+            _row([name, loss, "1–3", f"{max(ratios):.6f}", f"{min(rounds)}–{max(rounds)}"])
+    worst, rounds, layers = 1.0, [], []
+    for seed in range(random_count):
+        run = run_scenario(random_scenario(seed), record=False)
+        ref = solve_reference(run.problem, seed=0).gdop_m
+        ratio = run.problem.gdop_m(run.result.x) / ref if run.result.converged else math.inf
+        worst, layers = max(worst, ratio), [*layers, len(run.problem.formation.layers)]
+        rounds.append(run.result.rounds)
+    _row(
+        [
+            f"{random_count} random ({min(layers)}–{max(layers)} layers)",
+            0.0,
+            1,
+            f"{worst:.6f}",
+            f"{min(rounds)}–{max(rounds)}",
         ]
-    for q, ids in enumerate(ids_by_layer):
-        c = len(ids)
-        for k, i in enumerate(ids):
-            a = 2.0 * math.pi * k / c + rng.normal(0.0, 0.3 / c)
-            r = 1.3 * rho_lo[q] * (1.0 + rng.normal(0.0, 0.05))
-            p = target + np.array(
-                [25000.0 + 1500.0 * q + rng.normal(0.0, 60.0), r * math.cos(a), r * math.sin(a)]
-            )
-            lines += ["[[uavs]]", f"id = {i}", f"enu_m = [{p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}]", ""]
-    edges: set[tuple[int, int]] = set()
-    for ids in ids_by_layer:
-        c = len(ids)
-        for k in range(c):
-            edges.add(tuple(sorted((ids[k], ids[(k + 1) % c]))))
-            if c > 4:
-                for _ in range(2):
-                    j = int(rng.integers(c))
-                    if j != k:
-                        edges.add(tuple(sorted((ids[k], ids[j]))))
-    for a, b in itertools.pairwise(ids_by_layer):
-        for k in range(len(a)):
-            edges.add((a[k], b[min(len(b) - 1, k * len(b) // len(a))]))
-    edge_text = ", ".join(f"[{a}, {b}]" for a, b in sorted(edges) if a != b)
-    lines += [
-        "[objective]",
-        'name = "paper"',
-        'form = "exact"',
-        "",
-        "[dsspa]",
-        "max_rounds = 3000",
-        "seed = 1",
-        "",
-        "[comm]",
-        f"edges = [{edge_text}]",
-        "drop_probability = 0.0",
-        "",
-    ]
-    return "\n".join(lines)
-
-
-def scenario_for(n: int) -> Scenario:
-    if n in PAPER:
-        return load_scenario(SCENARIOS / f"{PAPER[n]}.toml")
-    return parse_scenario(synthetic_toml(n), name=f"synthetic-{n}")
-
-
-def bench_convergence(
-    n: int, objective: str, *, with_reference: bool, max_rounds: int | None = None
-) -> dict:
-    sc = scenario_for(n)
-    t0 = time.perf_counter()
-    run = run_scenario(
-        sc, objective=objective, record=False, count_bytes=True, max_rounds=max_rounds
     )
-    wall = time.perf_counter() - t0
-    res = run.result
-    out = {
-        "n": n,
-        "objective": objective,
-        "status": res.message,
-        "rounds": res.rounds,
-        "commit": res.commit_round,
-        "conv": res.all_converged,
-        "wall_s": wall,
-        "bytes_mean": res.message_bytes / max(1, res.messages),
-        "messages": res.messages,
-    }
-    x = res.x if res.x is not None else res.states[res.alive[0]].x
-    out["gdop_m"] = run.problem.gdop_m(x)
-    out["wall_conv_s"] = math.nan
-    if res.all_converged >= 0:
+
+
+# --- noise --------------------------------------------------------------------------------
+
+
+def section_noise() -> None:
+    print("\n## Noisy target estimates, 19 UAVs, no loss\n")
+    _table(["scenario", "objective", "σ_e (m)", "status", "rounds", "budget", "cost / reference"])
+    for name in ("paper-exp3", "altitude-exp3"):
+        base = load_scenario(SCENARIOS / f"{name}.toml")
+        for objective in ("paper", "crlb"):
+            for sigma in (10.0, 50.0):
+                spec = dataclasses.replace(base.dsspa, estimate_sigma_m=sigma)
+                run = run_scenario(
+                    dataclasses.replace(base, dsspa=spec), objective=objective, record=False
+                )
+                ref = solve_reference(run.problem, seed=0).cost
+                r = run.result
+                cost = run.problem.global_cost(r.x) / ref if r.converged else math.inf
+                status = "committed" if r.converged else r.message
+                _row(
+                    [
+                        name,
+                        objective,
+                        sigma,
+                        status,
+                        r.rounds,
+                        run.config.budget_rounds,
+                        f"{cost:.7f}",
+                    ]
+                )
+
+
+# --- scale --------------------------------------------------------------------------------
+
+
+def _onboard_sample(epoch: assemble.Epoch, sample: int = 40) -> tuple[float, float, int]:
+    """(median µs of one node's step, mean and max JSON bytes of its state message) on a
+    sample of nodes after three rounds of the arrays (their neighbours' messages taken
+    from the arrays)."""
+    p, cfg, sch = epoch.problem, epoch.config, epoch.schedule
+    fleet = Fleet(p, sch, cfg)
+    alive = np.ones(len(sch.nodes), bool)
+    for t in range(3):
+        fleet.step(t, alive)
+    states = fleet.states()
+    col = {i: k for k, i in enumerate(sch.nodes)}
+    picks = np.linspace(0, len(sch.nodes) - 1, min(sample, len(sch.nodes))).astype(int)
+    times, sizes = [], []
+    for k in picks:
+        i = sch.nodes[k]
+        inbox = [fleet.message(col[j]) for j in sch.neighbours(i)]
+        state = dataclasses.replace(states[i], model=dsspa.init_state(p, i, config=cfg).model)
         t0 = time.perf_counter()
-        run_scenario(sc, objective=objective, record=False, max_rounds=res.all_converged + 1)
-        out["wall_conv_s"] = time.perf_counter() - t0
-    if with_reference:
-        ref = solve_reference(run.problem, x0=run.problem.x_init, starts=8)
-        out["ref_gdop_m"] = ref.gdop_m
-    return out
+        dsspa.step(state, inbox, 3, problem=p, config=cfg)
+        times.append(time.perf_counter() - t0)
+        sizes.append(body_size(StateMessage(fleet.message(int(k)), epoch.members).to_body()))
+    return 1e6 * float(np.median(times)), float(np.mean(sizes)), int(max(sizes))
 
 
-def outgoing_bytes(n: int, objective: str) -> tuple[float, int]:
-    """Mean and max JSON size of one round's outgoing messages after a few rounds."""
-    from planner.assemble import make_config
-    from planner.core import dsspa
+def section_scale(sizes: list[int]) -> None:
+    print("\n## In process, no loss: build, rounds, wall, per-node work, message size\n")
+    _table(
+        [
+            "N",
+            "objective",
+            "status",
+            "rounds",
+            "epoch build (s)",
+            "simulation (s)",
+            "total (s)",
+            "µs per node-round (arrays)",
+            "onboard step (µs)",
+            "bytes/message mean (max)",
+            "GDOP (m)",
+        ]
+    )
+    for n in sizes:
+        sc = scenario_for(n)
+        for objective in ("paper", "crlb"):
+            t0 = time.perf_counter()
+            epoch = assemble.build_epoch(sc, overrides=assemble.Overrides(objective=objective))
+            t1 = time.perf_counter()
+            res = simulate(
+                epoch.problem,
+                epoch.schedule,
+                epoch.config,
+                max_rounds=epoch.max_rounds,
+                record=False,
+            )
+            t2 = time.perf_counter()
+            step_us, mean_b, max_b = _onboard_sample(epoch)
+            x = res.x if res.x is not None else res.states[res.alive[0]].x
+            per = 1e6 * (t2 - t1) / (res.rounds * n)
+            status = "committed" if res.converged else res.message
+            _row(
+                [
+                    n,
+                    objective,
+                    status,
+                    res.rounds,
+                    f"{t1 - t0:.2f}",
+                    f"{t2 - t1:.2f}",
+                    f"{t2 - t0:.2f}",
+                    f"{per:.1f}",
+                    f"{step_us:.0f}",
+                    f"{mean_b:.0f} ({max_b})",
+                    f"{epoch.problem.gdop_m(x):.3f}",
+                ]
+            )
 
-    sc = scenario_for(n)
-    problem = build_problem(sc, objective=objective)
-    schedule = assemble.build_schedule(sc)
-    config = make_config(sc, problem, schedule)
-    states = {i: dsspa.init_state(problem, i) for i in schedule.nodes}
-    outbox: dict[int, dsspa.Message] = {}
-    for t in range(6):
-        new = {}
-        for i in schedule.nodes:
-            inbox = [outbox[j] for j in schedule.neighbours(i) if j in outbox]
-            states[i], new[i] = dsspa.step(states[i], inbox, t, problem=problem, config=config)
-        outbox = new
-    sizes = [len(json.dumps(m.to_body(), separators=(",", ":"))) for m in outbox.values()]
-    return float(np.mean(sizes)), int(max(sizes))
+
+# --- compare ------------------------------------------------------------------------------
 
 
-def bench_compare(n: int, objective: str, accuracy: float, seed: int = 0) -> list[dict]:
-    sc = scenario_for(n)
-    problem = build_problem(sc, objective=objective)
+def _first_within(trace: np.ndarray, goal: float) -> int | None:
+    hit = np.nonzero(np.asarray(trace) <= goal)[0]
+    return int(hit[0]) if len(hit) else None
+
+
+def section_compare(sizes: list[int], accuracy: float) -> None:
+    print(f"\n## DSSPA, PSO, MA to within {accuracy:g} of the reference cost (crlb), fair counts\n")
+    print("Evaluations in units of one global-cost evaluation (N sensors).\n")
+    _table(
+        [
+            "N",
+            "method",
+            "reached",
+            "iterations",
+            "evaluations per vehicle",
+            "evaluations in total",
+            "wall (s)",
+        ]
+    )
+    for n in sizes:
+        sc = scenario_for(n)
+        problem = assemble.build_problem(sc, objective="crlb")
+        t0 = time.perf_counter()
+        ref = solve_reference(problem, x0=problem.x_init, seed=0)
+        _row(
+            [
+                n,
+                "reference",
+                "—",
+                ref.starts,
+                f"{ref.evaluations}",
+                f"{ref.evaluations}",
+                f"{time.perf_counter() - t0:.2f}",
+            ]
+        )
+        goal = ref.cost * (1.0 + accuracy)
+        _compare_dsspa(sc, problem, n, goal)
+        for name, solver in (("PSO", solve_pso), ("MA", solve_mayfly)):
+            t0 = time.perf_counter()
+            r = solver(problem, seed=0, x0=problem.x_init, target_cost=goal, max_iterations=2000)
+            wall = time.perf_counter() - t0
+            k = _first_within(r.trace, goal)
+            reached = "yes" if k is not None else f"no ({r.cost / ref.cost - 1:.1e})"
+            _row([n, name, reached, r.iterations, r.evaluations, r.evaluations, f"{wall:.2f}"])
+
+
+def _compare_dsspa(sc, problem, n: int, goal: float) -> None:
+    """DSSPA's row: rounds until every copy is within the goal, counts and wall to commit."""
     t0 = time.perf_counter()
-    ref = solve_reference(problem, x0=problem.x_init, seed=seed)
-    ref_wall = time.perf_counter() - t0
-    goal = ref.cost * (1.0 + accuracy)
-    rows = [
-        {
-            "method": "reference",
-            "iterations": ref.starts,
-            "evaluations": ref.evaluations,
-            "wall_s": ref_wall,
-            "reached": True,
-            "cost": ref.cost,
-        }
-    ]
-    traced = run_scenario(sc, objective=objective, record=True)
-    tr = traced.result.traces
-    assert tr is not None
-    worst = np.nanmax(tr.global_cost, axis=1)
-    hit = np.nonzero(worst <= goal)[0]
-    if len(hit):
-        k = int(hit[0]) + 1
-        t0 = time.perf_counter()
-        run_scenario(sc, objective=objective, record=False, max_rounds=k)
-        wall = time.perf_counter() - t0
-        rows.append(
-            {
-                "method": "DSSPA",
-                "iterations": k,
-                "evaluations": k * problem.n_uavs,
-                "wall_s": wall,
-                "reached": True,
-                "cost": float(worst[k - 1]),
-            }
-        )
+    run = run_scenario(sc, objective="crlb", record=n <= 100)
+    wall = time.perf_counter() - t0
+    res, cfg = run.result, run.config
+    if res.traces is not None:
+        k = _first_within(np.nanmax(res.traces.global_cost, axis=1), goal)
+        rounds = res.rounds if k is None else k + 1
     else:
-        rows.append(
-            {
-                "method": "DSSPA",
-                "iterations": traced.result.rounds,
-                "evaluations": traced.result.rounds * problem.n_uavs,
-                "wall_s": math.nan,
-                "reached": False,
-                "cost": float(worst[-1]),
-            }
-        )
-    for name, solver in (("PSO", solve_pso), ("MA", solve_mayfly)):
-        t0 = time.perf_counter()
-        r = solver(problem, seed=seed, x0=problem.x_init, target_cost=goal, max_iterations=2000)
-        wall = time.perf_counter() - t0
-        rows.append(
-            {
-                "method": name,
-                "iterations": r.iterations,
-                "evaluations": r.evaluations,
-                "wall_s": wall,
-                "reached": r.cost <= goal,
-                "cost": r.cost,
-            }
-        )
-    for row in rows:
-        row["n"], row["objective"] = n, objective
-    return rows
+        rounds = res.rounds
+    reached = "yes" if res.converged and problem.global_cost(res.x) <= goal else "no"
+    per_vehicle = cfg.start_evaluations + rounds / n
+    total = n * cfg.start_evaluations + rounds
+    _row(
+        [
+            n,
+            "DSSPA",
+            reached,
+            f"{rounds} rounds ({res.rounds} to commit)",
+            f"{per_vehicle:.1f}",
+            f"{total:.0f}",
+            f"{wall:.2f} (to commit, all N in one process)",
+        ]
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[6, 19, 100, 1000])
-    ap.add_argument("--objective", nargs="+", default=["paper", "crlb"])
-    ap.add_argument("--compare-sizes", type=int, nargs="*", default=[6, 19])
+    ap.add_argument("--sections", nargs="+", default=["optimum", "noise", "scale", "compare"])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[19, 100, 1000, 10000])
+    ap.add_argument("--compare-sizes", type=int, nargs="+", default=[19, 100, 1000])
+    ap.add_argument("--random", type=int, default=24)
     ap.add_argument("--accuracy", type=float, default=1e-3)
-    ap.add_argument("--reference-max", type=int, default=100, help="reference only up to this N")
-    ap.add_argument("--profile", type=int, metavar="N", help="cProfile one run of size N")
-    ap.add_argument(
-        "--max-rounds",
-        nargs="+",
-        metavar="N=R",
-        default=[],
-        help="round limit for size N (e.g. 1000=60), default the scenario's",
-    )
+    ap.add_argument("--profile", type=int, metavar="N", help="cProfile one crlb run of size N")
     args = ap.parse_args(argv)
-
-    limits = {int(a): int(b) for a, b in (v.split("=") for v in args.max_rounds)}
     if args.profile:
-        sc = scenario_for(args.profile)
         prof = cProfile.Profile()
         prof.enable()
-        run_scenario(
-            sc, objective=args.objective[0], record=False, max_rounds=limits.get(args.profile)
-        )
+        run_scenario(scenario_for(args.profile), objective="crlb", record=False)
         prof.disable()
         buf = io.StringIO()
-        pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(25)
+        pstats.Stats(prof, stream=buf).sort_stats("cumtime").print_stats(25)
         print(buf.getvalue())
         return 0
-
     print(f"# DSSPA benchmark ({time.strftime('%Y-%m-%d %H:%M')}, python {sys.version.split()[0]})")
-    print()
-    print(
-        "| N | objective | status | rounds run | committed at | all converged at | "
-        "wall to commit (s) | wall/round (ms) | wall to all converged (s) | "
-        "bytes/node/round: run mean, round-5 mean (max) | plan GDOP (m) | "
-        "reference GDOP (m) |"
-    )
-    print("| ---: | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
-    for n in args.sizes:
-        for obj in args.objective:
-            r = bench_convergence(
-                n, obj, with_reference=n <= args.reference_max, max_rounds=limits.get(n)
-            )
-            mean_b, max_b = outgoing_bytes(n, obj)
-            ref = f"{r['ref_gdop_m']:.2f}" if "ref_gdop_m" in r else "–"
-            print(
-                f"| {n} | {obj} | {r['status']} | {r['rounds']} | "
-                f"{r['commit'] + 1 if r['commit'] >= 0 else '–'} | "
-                f"{r['conv'] + 1 if r['conv'] >= 0 else '–'} | {r['wall_s']:.2f} | "
-                f"{1000 * r['wall_s'] / r['rounds']:.1f} | {r['wall_conv_s']:.2f} | "
-                f"{r['bytes_mean']:.0f}, {mean_b:.0f} ({max_b}) | {r['gdop_m']:.2f} | {ref} |",
-                flush=True,
-            )
-    if args.compare_sizes:
-        print()
-        print(
-            f"DSSPA vs PSO vs MA to within {args.accuracy:g} (relative) of the reference cost, "
-            "same run:"
-        )
-        print()
-        print("| N | objective | method | reached | iterations | evaluations | wall (s) |")
-        print("| ---: | --- | --- | --- | ---: | ---: | ---: |")
-        for n in args.compare_sizes:
-            for obj in args.objective:
-                acc = args.accuracy if obj == "crlb" else min(args.accuracy, 1e-6)
-                for row in bench_compare(n, obj, acc):
-                    print(
-                        f"| {n} | {obj} (acc {acc:g}) | {row['method']} | "
-                        f"{'yes' if row['reached'] else 'no'} | {row['iterations']} | "
-                        f"{row['evaluations']} | {row['wall_s']:.3f} |",
-                        flush=True,
-                    )
+    if "optimum" in args.sections:
+        section_optimum(args.random)
+    if "noise" in args.sections:
+        section_noise()
+    if "scale" in args.sections:
+        section_scale(args.sizes)
+    if "compare" in args.sections:
+        section_compare(args.compare_sizes, args.accuracy)
     return 0
 
 

@@ -12,7 +12,8 @@ Protocol (runs inside every DSSPA round, carried by the ``best`` field of each m
    own or any message's ``best``) and forwards it in every message (flooding).
 3. A node commits ``best`` at once if it is the leader's; any other proposal once it has
    stayed unchanged for ``hold`` rounds and the node has converged itself (or, if it has
-   not, after 3·``hold`` rounds).
+   not, after 3·``hold`` rounds). A node that has heard nobody for more than ``hold``
+   rounds commits nothing: it is cut off.
 
 Why every node commits the same plan. The leader proposes, if at all, by round B and
 nobody else before B + 1; its proposal reaches every node within D·h rounds (D the
@@ -152,6 +153,7 @@ def update(
     *,
     converged: bool = True,
     leader: int | None = None,
+    isolated: bool = False,
 ) -> AgreementState:
     """One round of the agreement.
 
@@ -167,6 +169,8 @@ def update(
             ``3·hold`` rounds (so that its own estimate is close to the plan it commits),
             then commits anyway.
         leader: the proposer whose proposal is committed at once (None: none is).
+        isolated: the node has heard nobody for more than ``hold`` rounds; it commits
+            nothing then (cut off, it cannot know what the others committed).
     """
     proposal = state.proposal
     if proposal is None and own is not None and state.best is None and not heard:
@@ -179,6 +183,7 @@ def update(
     if (
         committed is None
         and best is not None
+        and not isolated
         and (best.proposer == leader or (waited >= hold and converged) or waited >= 3 * hold)
     ):
         committed, commit_round = best, round

@@ -230,6 +230,7 @@ def advance(
         disagreement=fused.disagreement,
         stable=stable,
         converged=converged,
+        heard_round=round if fused.heard else s.heard_round,
         agreement=agreement,
     )
     msg = Message(
@@ -307,6 +308,7 @@ def _agree(
             problem.formation, problem.current_by_id, ag.dequantise(plan), config.min_separation_m
         ):
             own = ag.Proposal(s.id, plan)
+    heard = round if fused.heard else s.heard_round
     return ag.update(
         s.agreement,
         list(fused.proposals),
@@ -315,6 +317,7 @@ def _agree(
         config.hold_rounds,
         converged=converged,
         leader=config.leader,
+        isolated=round - heard > config.hold_rounds,
     )
 
 

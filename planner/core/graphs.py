@@ -242,7 +242,30 @@ def propagation(schedule: Schedule, rounds: int) -> int:
     :func:`hop_delay`; a message flooded from any node reaches every node within D·h
     rounds."""
     alive = survivors(schedule, max(rounds - 1, 0))
-    return hop_delay(schedule) * max(1, diameter(alive, schedule.edges))
+    pieces = components(alive, schedule.edges)  # a cut graph: its largest piece's diameter
+    return hop_delay(schedule) * max(1, *(diameter(p, schedule.edges) for p in pieces))
+
+
+def components(nodes: Iterable[int], edges: Iterable[tuple[int, int]]) -> list[set[int]]:
+    """The connected pieces of the undirected graph (nodes, edges)."""
+    ns = set(nodes)
+    adj: dict[int, set[int]] = {i: set() for i in ns}
+    for a, b in edges:
+        if a in ns and b in ns:
+            adj[a].add(b)
+            adj[b].add(a)
+    out, seen = [], set()
+    for start in sorted(ns):
+        if start in seen:
+            continue
+        piece, stack = {start}, [start]
+        while stack:
+            for v in adj[stack.pop()] - piece:
+                piece.add(v)
+                stack.append(v)
+        seen |= piece
+        out.append(piece)
+    return out
 
 
 def commit_hold(schedule: Schedule, rounds: int, span: int | None = None) -> int:

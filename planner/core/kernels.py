@@ -82,14 +82,14 @@ def trace_gradient(
 def gdop_and_weight(info: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """G = sqrt(tr F⁻¹) ``(M,)`` and A = F⁻² ``(M, 3, 3)`` of information matrices ``(M, 3, 3)``.
 
-    Where F is not positive definite (Sylvester's criterion on the leading minors), G is
-    ``inf`` and A is zero.
+    Where F is not finite or not positive definite (Sylvester's criterion on the leading
+    minors), G is ``inf`` and A is zero.
     """
     f = np.asarray(info, float)
-    m1 = f[:, 0, 0]
+    ok = np.all(np.isfinite(f), axis=(1, 2))
+    f = np.where(ok[:, None, None], f, 0.0)
     m2 = f[:, 0, 0] * f[:, 1, 1] - f[:, 0, 1] * f[:, 1, 0]
-    det = np.linalg.det(f)
-    ok = (m1 > 0.0) & (m2 > 0.0) & (det > 0.0)
+    ok &= (f[:, 0, 0] > 0.0) & (m2 > 0.0) & (np.linalg.det(f) > 0.0)
     g = np.full(len(f), math.inf)
     a = np.zeros_like(f)
     if np.any(ok):

@@ -132,6 +132,7 @@ class NodeState:
         stable: consecutive rounds with both under the tolerance.
         converged: ``stable ≥ patience`` or the budget was reached (sticky).
         refreshed: how many times the node made a new model.
+        heard_round: the last round in which the node absorbed a message (−1: none yet).
         target_sum: the sum of the node's target estimates so far (ENU m); its terms use
             their mean (:func:`node_target`).
         agreement: the agreement state (:mod:`planner.core.agreement`).
@@ -160,6 +161,7 @@ class NodeState:
     stable: int = 0
     converged: bool = False
     refreshed: int = 0
+    heard_round: int = -1
     target_sum: np.ndarray = field(default_factory=lambda: np.zeros(3))
     agreement: ag.AgreementState = field(default_factory=ag.AgreementState)
 

@@ -65,6 +65,7 @@ class Fleet:
         self.stable = np.zeros(n_nodes, dtype=int)
         self.converged = np.zeros(n_nodes, bool)
         self.stepped = np.full(n_nodes, -1)
+        self.heard_round = np.full(n_nodes, -1)
         self.links = Links(ids, schedule, n)
         self.models = Models.of(problem, config, self.rows)
         self.agreement = agreement_round.init(n_nodes)
@@ -85,6 +86,7 @@ class Fleet:
                 body = StateMessage(self.message(int(k)), self.ids).to_body()
                 self.nbytes += int(c) * body_size(body)
         heard, dis = self._fuse(t, got, alive)
+        self.heard_round[np.unique(self.links.rcv[got])] = t
         v = p.project(self.z / self.y[:, None]) if len(self.z) else self.z
         self.models.relinearise(t, v, alive, cfg)
         dv = self.models.offset(v)
@@ -188,6 +190,7 @@ class Fleet:
                 disagreement=float(self.disagreement[k]),
                 stable=int(self.stable[k]),
                 converged=bool(self.converged[k]),
+                heard_round=int(self.heard_round[k]),
                 target_sum=self.target_sum[k],
                 agreement=ag_.state_of(k, i),
             )

@@ -249,7 +249,7 @@ def _result(
     )
     if progress is not None:
         progress(rounds - 1, sum(states[i].converged for i in alive_end), len(plans), disagreement)
-    cut = graphs.cut_nodes(net.schedule, rounds - 1) if status == NOT_COMMITTED else ()
+    cut = graphs.cut_nodes(net.schedule, rounds - 1) if status != SUCCESS else ()
     message = status.message
     if cut:
         message += (
@@ -304,11 +304,13 @@ def run_scenario(
     check_connectivity: bool = True,
     progress: Progress | None = None,
     count_bytes: bool = False,
+    start: str | None = None,
 ) -> Run:
     """Build problem, schedule and config from a scenario and simulate it.
 
     ``link_loss`` overrides ``[comm].drop_probability``; ``seed`` overrides ``[dsspa].seed``
-    (links and target-estimate noise); ``failures`` adds ``(uav, round)`` node kills.
+    (links and target-estimate noise); ``failures`` adds ``(uav, round)`` node kills;
+    ``start`` is ``scan`` (the global start, default) or ``current`` (the UAVs' formation).
     Raises :class:`~planner.errors.ScenarioError` if Assumption 1 cannot hold.
     """
     epoch = build_epoch(
@@ -321,6 +323,7 @@ def run_scenario(
             link_loss=link_loss,
             seed=seed,
             max_rounds=max_rounds,
+            start=start,
         ),
         failures=failures,
         check_connectivity=check_connectivity,

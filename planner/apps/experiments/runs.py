@@ -174,6 +174,7 @@ def _dsspa(
     """DSSPA timed without traces, then again with them: (run, traced result, identical)."""
     objective = problem.objective
     options = {"objective": objective, "sigma_rad": sigma_rad, "max_rounds": work.max_rounds}
+    options["start"] = "current"  # the paper's start: the UAVs' formation
     t0 = time.perf_counter()
     timed = run_scenario(scenario, **options, record=False)
     wall = time.perf_counter() - t0
@@ -206,6 +207,7 @@ def _lossy(scenario: Scenario, problem: Problem, sigma_rad: float, work: Effort)
         max_rounds=work.max_rounds,
         link_loss=LINK_LOSS,
         record=False,
+        start="current",
     ).result
     name = f"DSSPA, {100 * LINK_LOSS:.0f} % link loss"
     return _dsspa_run(name, problem, res, time.perf_counter() - t0)
