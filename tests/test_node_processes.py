@@ -60,9 +60,9 @@ def test_six_processes_commit_parallax_plans_plan_over_loopback_only(tmp_path):
 def test_a_killed_process_is_replanned_around(tmp_path):
     path = SCENARIOS / "paper-exp1.toml"
     victim = 5
-    # rounds paced at 50 ms (pacing never changes the plan): the run lasts seconds, so the
+    # rounds paced at 250 ms (pacing never changes the plan): the run lasts seconds, so the
     # kill lands mid-run however fast the machine is
-    extra = ["--link-loss", "0.2", "--peer-timeout", "1.5", "--round-period", "0.05"]
+    extra = ["--link-loss", "0.2", "--peer-timeout", "1.5", "--round-period", "0.25"]
     with NodeFormation(path, tmp_path, extra=extra) as form:
         started = form.wait(
             lambda o: all(
