@@ -64,28 +64,8 @@ def synthetic_toml(n: int, *, per_layer: int | None = None, seed: int = 0) -> st
             f"uav_ids = [{', '.join(map(str, ids))}]",
             "",
         ]
-    for q, ids in enumerate(ids_by_layer):
-        c = len(ids)
-        for k, i in enumerate(ids):
-            a = 2.0 * math.pi * k / c + rng.normal(0.0, 0.3 / c)
-            r = 1.3 * rho_lo[q] * (1.0 + rng.normal(0.0, 0.05))
-            p = target + np.array(
-                [25000.0 + 1500.0 * q + rng.normal(0.0, 60.0), r * math.cos(a), r * math.sin(a)]
-            )
-            lines += ["[[uavs]]", f"id = {i}", f"enu_m = [{p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}]", ""]
-    edges: set[tuple[int, int]] = set()
-    for ids in ids_by_layer:
-        c = len(ids)
-        for k in range(c):
-            edges.add(tuple(sorted((ids[k], ids[(k + 1) % c]))))
-            if c > 4:
-                for _ in range(2):
-                    j = int(rng.integers(c))
-                    if j != k:
-                        edges.add(tuple(sorted((ids[k], ids[j]))))
-    for a, b in itertools.pairwise(ids_by_layer):
-        for k in range(len(a)):
-            edges.add((a[k], b[min(len(b) - 1, k * len(b) // len(a))]))
+    lines += _uavs(ids_by_layer, rho_lo, target, rng)
+    edges = _mesh(ids_by_layer, rng)
     edge_text = ", ".join(f"[{a}, {b}]" for a, b in sorted(edges) if a != b)
     lines += [
         "[objective]",
@@ -102,6 +82,39 @@ def synthetic_toml(n: int, *, per_layer: int | None = None, seed: int = 0) -> st
         "",
     ]
     return "\n".join(lines)
+
+
+def _uavs(ids_by_layer: list[list[int]], rho_lo: list[float], target: np.ndarray, rng) -> list[str]:
+    """The UAVs' starts: near a ring of 1.3 ρ_lo of their layer."""
+    lines = []
+    for q, ids in enumerate(ids_by_layer):
+        c = len(ids)
+        for k, i in enumerate(ids):
+            a = 2.0 * math.pi * k / c + rng.normal(0.0, 0.3 / c)
+            r = 1.3 * rho_lo[q] * (1.0 + rng.normal(0.0, 0.05))
+            p = target + np.array(
+                [25000.0 + 1500.0 * q + rng.normal(0.0, 60.0), r * math.cos(a), r * math.sin(a)]
+            )
+            lines += ["[[uavs]]", f"id = {i}", f"enu_m = [{p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}]", ""]
+    return lines
+
+
+def _mesh(ids_by_layer: list[list[int]], rng) -> set[tuple[int, int]]:
+    """A ring in every layer, two random chords per UAV, one link to the next layer."""
+    edges: set[tuple[int, int]] = set()
+    for ids in ids_by_layer:
+        c = len(ids)
+        for k in range(c):
+            edges.add(tuple(sorted((ids[k], ids[(k + 1) % c]))))
+            if c > 4:
+                for _ in range(2):
+                    j = int(rng.integers(c))
+                    if j != k:
+                        edges.add(tuple(sorted((ids[k], ids[j]))))
+    for a, b in itertools.pairwise(ids_by_layer):
+        for k in range(len(a)):
+            edges.add((a[k], b[min(len(b) - 1, k * len(b) // len(a))]))
+    return edges
 
 
 def scenario_for(n: int) -> Scenario:

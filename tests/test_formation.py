@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from planner.core import formation as fm
+from planner.core import units
 from planner.core.frames import layer_basis
 from planner.errors import GeometryError
 
@@ -23,7 +24,7 @@ def test_optimal_neighbours_distance_l_equal_range_same_layer(axis):
         rho = np.linalg.norm((basis.T @ (TARGET - s))[:2])
         if rho < l_m:
             continue
-        pair = fm.optimal_neighbours(s, TARGET, l_m, basis)
+        pair = units.optimal_neighbours(s, TARGET, l_m, basis)
         r_i = np.linalg.norm(s - TARGET)
         for s_j in pair:
             assert np.linalg.norm(s_j - s) == pytest.approx(l_m, rel=1e-9)
@@ -36,14 +37,14 @@ def test_optimal_neighbours_distance_l_equal_range_same_layer(axis):
 def test_optimal_neighbour_lies_on_the_same_ring():
     basis = layer_basis("up")
     s = TARGET + np.array([1500.0, 0.0, -4000.0])
-    for s_j in fm.optimal_neighbours(s, TARGET, 1000.0, basis):
+    for s_j in units.optimal_neighbours(s, TARGET, 1000.0, basis):
         assert np.hypot(*(s_j - TARGET)[:2]) == pytest.approx(1500.0, rel=1e-12)
 
 
 def test_no_optimal_neighbour_when_l_exceeds_twice_rho():
     s = TARGET + np.array([400.0, 0.0, -3000.0])
     with pytest.raises(GeometryError, match="no optimal neighbour"):
-        fm.optimal_neighbours(s, TARGET, 1000.0, layer_basis("up"))
+        units.optimal_neighbours(s, TARGET, 1000.0, layer_basis("up"))
 
 
 @pytest.mark.parametrize(
