@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from enum import Enum
 from typing import Any
 
@@ -110,6 +110,7 @@ class EpochRunner:
         if carried:  # messages of this epoch that arrived while the last one ended
             self._absorb(carried, epoch, book)
         committed = False
+        heard_at: dict[int, int] = {}  # neighbour -> last round one of its messages was used
         for t in range(1, epoch.max_rounds):
             if self.stop.is_set():
                 return Outcome.STOPPED
@@ -123,7 +124,9 @@ class EpochRunner:
             left = self.options.round_period_s - (self.clock() - started)
             if left > 0:
                 await pause(self.stop, left)
-            state, msg = dsspa.step(state, book.inbox(t), t, problem=problem, config=config)
+            inbox = book.inbox(t)
+            heard_at.update((m.sender, t) for m in inbox)
+            state, msg = dsspa.step(state, inbox, t, problem=problem, config=config)
             self._report(epoch, state, t)
             if state.agreement.committed is not None and not committed:
                 committed = True
@@ -133,7 +136,7 @@ class EpochRunner:
                 # a last message, marked final, so that no neighbour waits for us again
                 publish_state(self.bus, self.status, epoch, msg, final=True)
                 return Outcome.COMMITTED
-        raise PlannerError(f"no committed plan after {epoch.max_rounds} rounds")
+        raise PlannerError(no_commit_message(book.neighbours, heard_at, epoch))
 
     def _begin(self, epoch: Epoch) -> RoundBook:
         me, st = self.me, self.status
@@ -251,6 +254,16 @@ class EpochRunner:
                 state.local_cost,
                 state.disagreement,
             )
+
+
+def no_commit_message(neighbours: Iterable[int], heard_at: dict[int, int], epoch: Epoch) -> str:
+    """Why an epoch ran out of rounds: the neighbours whose messages were not used in the
+    last window (``heard_at``: neighbour -> last round one of its messages was used) are
+    the ones the graph cut this node off from."""
+    window, last = epoch.schedule.window, epoch.max_rounds - 1
+    silent = sorted(j for j in neighbours if last - heard_at.get(j, -1) > window)
+    cut = f"; neighbours {silent} not heard in the last {window} rounds" if silent else ""
+    return f"no committed plan after {epoch.max_rounds} rounds{cut}"
 
 
 def _note_status(book: RoundBook, sender: int, body: dict[str, Any], epoch: Epoch) -> None:
