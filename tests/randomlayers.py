@@ -59,24 +59,9 @@ def random_toml(seed: int) -> str:
         key = "altitude_m" if axis == "up" else "offset_m"
         value = target[2] + offsets[q] if axis == "up" else offsets[q]
         lines += ["[[formation.layers]]", f"{key} = {value:.1f}", f"uav_ids = {ids[-1]}", ""]
-    for q, layer in enumerate(ids):
-        for k, i in enumerate(layer):
-            a = 2.0 * math.pi * k / len(layer) + rng.normal(0.0, 0.4)
-            r = rng.uniform(lo[q], rho_hi)
-            p = target + offsets[q] * n_axis + r * (math.cos(a) * e1 + math.sin(a) * e2)
-            p = p + n_axis * rng.normal(0.0, 80.0)
-            lines += ["[[uavs]]", f"id = {i}", f"enu_m = [{p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}]", ""]
-    edges: set[tuple[int, int]] = set()
-    for layer in ids:
-        c = len(layer)
-        for k in range(c):
-            edges.add(tuple(sorted((layer[k], layer[(k + 1) % c]))))
-        if c >= 6:
-            edges.add((layer[0], layer[c // 2]))
-    for a, b in itertools.pairwise(ids):
-        edges.add((a[0], b[0]))
-        edges.add((a[len(a) // 2], b[len(b) // 2]))
-    text = ", ".join(f"[{a}, {b}]" for a, b in sorted(edges) if a != b)
+    centres = [target + o * n_axis for o in offsets]
+    lines += _uav_lines(rng, ids, centres, lo, rho_hi, (n_axis, e1, e2))
+    text = _edges(ids)
     lines += [
         "[objective]",
         'name = "crlb"',
@@ -91,6 +76,35 @@ def random_toml(seed: int) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _uav_lines(rng, ids, centres, lo, rho_hi, frame) -> list[str]:
+    """Each UAV scattered near its slot of a ring between the layer's ρ_lo and ``rho_hi``."""
+    n_axis, e1, e2 = frame
+    lines: list[str] = []
+    for q, layer in enumerate(ids):
+        for k, i in enumerate(layer):
+            a = 2.0 * math.pi * k / len(layer) + rng.normal(0.0, 0.4)
+            r = rng.uniform(lo[q], rho_hi)
+            p = centres[q] + r * (math.cos(a) * e1 + math.sin(a) * e2)
+            p = p + n_axis * rng.normal(0.0, 80.0)
+            lines += ["[[uavs]]", f"id = {i}", f"enu_m = [{p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}]", ""]
+    return lines
+
+
+def _edges(ids: list[list[int]]) -> str:
+    """The TOML list of the shipped pattern's links among layers ``ids``."""
+    edges: set[tuple[int, int]] = set()
+    for layer in ids:
+        c = len(layer)
+        for k in range(c):
+            edges.add(tuple(sorted((layer[k], layer[(k + 1) % c]))))
+        if c >= 6:
+            edges.add((layer[0], layer[c // 2]))
+    for a, b in itertools.pairwise(ids):
+        edges.add((a[0], b[0]))
+        edges.add((a[len(a) // 2], b[len(b) // 2]))
+    return ", ".join(f"[{a}, {b}]" for a, b in sorted(edges) if a != b)
 
 
 def random_scenario(seed: int) -> Scenario:
