@@ -139,10 +139,11 @@ def section_noise() -> None:
 # --- scale --------------------------------------------------------------------------------
 
 
-def _onboard_sample(epoch: assemble.Epoch, sample: int = 40) -> tuple[float, float, int]:
-    """(median µs of one node's step, mean and max JSON bytes of its state message) on a
-    sample of nodes after three rounds of the arrays (their neighbours' messages taken
-    from the arrays)."""
+def _onboard_sample(epoch: assemble.Epoch, sample: int = 40) -> tuple[float, list[int], list[int]]:
+    """(median µs of one node's step, JSON bytes of its DSSPA message, of its whole mesh
+    ``state`` body) on a sample of nodes after three rounds of the arrays (their
+    neighbours' messages taken from the arrays). The mesh body adds the epoch's member
+    list (:class:`planner.core.message.StateMessage`), N ids."""
     p, cfg, sch = epoch.problem, epoch.config, epoch.schedule
     fleet = Fleet(p, sch, cfg)
     alive = np.ones(len(sch.nodes), bool)
@@ -151,7 +152,7 @@ def _onboard_sample(epoch: assemble.Epoch, sample: int = 40) -> tuple[float, flo
     states = fleet.states()
     col = {i: k for k, i in enumerate(sch.nodes)}
     picks = np.linspace(0, len(sch.nodes) - 1, min(sample, len(sch.nodes))).astype(int)
-    times, sizes = [], []
+    times, sizes, bodies = [], [], []
     for k in picks:
         i = sch.nodes[k]
         inbox = [fleet.message(col[j]) for j in sch.neighbours(i)]
@@ -159,8 +160,9 @@ def _onboard_sample(epoch: assemble.Epoch, sample: int = 40) -> tuple[float, flo
         t0 = time.perf_counter()
         dsspa.step(state, inbox, 3, problem=p, config=cfg)
         times.append(time.perf_counter() - t0)
-        sizes.append(body_size(StateMessage(fleet.message(int(k)), epoch.members).to_body()))
-    return 1e6 * float(np.median(times)), float(np.mean(sizes)), int(max(sizes))
+        sizes.append(body_size(fleet.message(int(k)).to_body()))
+        bodies.append(body_size(StateMessage(fleet.message(int(k)), epoch.members).to_body()))
+    return 1e6 * float(np.median(times)), sizes, bodies
 
 
 def section_scale(sizes: list[int]) -> None:
@@ -176,7 +178,8 @@ def section_scale(sizes: list[int]) -> None:
             "total (s)",
             "µs per node-round (arrays)",
             "onboard step (µs)",
-            "bytes/message mean (max)",
+            "DSSPA message bytes mean (max)",
+            "mesh state body bytes mean (max)",
             "GDOP (m)",
         ]
     )
@@ -194,7 +197,7 @@ def section_scale(sizes: list[int]) -> None:
                 record=False,
             )
             t2 = time.perf_counter()
-            step_us, mean_b, max_b = _onboard_sample(epoch)
+            step_us, sizes, bodies = _onboard_sample(epoch)
             x = res.x if res.x is not None else res.states[res.alive[0]].x
             per = 1e6 * (t2 - t1) / (res.rounds * n)
             status = "committed" if res.converged else res.message
@@ -209,7 +212,8 @@ def section_scale(sizes: list[int]) -> None:
                     f"{t2 - t0:.2f}",
                     f"{per:.1f}",
                     f"{step_us:.0f}",
-                    f"{mean_b:.0f} ({max_b})",
+                    f"{np.mean(sizes):.0f} ({max(sizes)})",
+                    f"{np.mean(bodies):.0f} ({max(bodies)})",
                     f"{epoch.problem.gdop_m(x):.3f}",
                 ]
             )

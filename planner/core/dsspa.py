@@ -203,10 +203,7 @@ def advance(
     x = problem.project(ratio)
     step_len = distance(x, s.x) if s.round >= 0 else math.inf
     gain = predicted_gain(g_hat, s.z / s.y, ratio, problem.n_uavs * terms.cost[0])
-    # running average x̂(t+1) = Σ_{k=1}^{t} k x(k) / S(t+1); round r produces x(r + 1)
-    k = round + 1
-    num = k * ratio if s.avg_num is None else s.avg_num + k * ratio
-    den = float(k) if s.avg_num is None else s.avg_den + k
+    num, den = _running_average(s, ratio, round)
     stable, converged = _settle(s, (step_len, fused.disagreement, gain), round, config)
     agreement = _agree(fused, x, round, converged, problem=problem, config=config)
     mass, sent, out = _split(s, (z, s.y, fisher, grad), round, config)
@@ -244,6 +241,15 @@ def advance(
         agreement.committed is not None,
     )
     return new, msg
+
+
+def _running_average(s: NodeState, ratio: np.ndarray, round: int) -> tuple[np.ndarray, float]:
+    """The paper's running average x̂(t+1) = Σ_{k=1}^{t} k x(k) / S(t+1) as (numerator,
+    denominator); round r produces x(r + 1)."""
+    k = round + 1
+    if s.avg_num is None:
+        return k * ratio, float(k)
+    return s.avg_num + k * ratio, s.avg_den + k
 
 
 def _track(
