@@ -60,13 +60,14 @@ def test_six_processes_commit_parallax_plans_plan_over_loopback_only(tmp_path):
 def test_a_killed_process_is_replanned_around(tmp_path):
     path = SCENARIOS / "paper-exp1.toml"
     victim = 5
-    # rounds paced at 250 ms (pacing never changes the plan): the run lasts seconds, so the
-    # kill lands mid-run however fast the machine is
-    extra = ["--link-loss", "0.2", "--peer-timeout", "1.5", "--round-period", "0.25"]
+    # rounds paced at 500 ms (pacing never changes the plan): the nodes commit at round
+    # 10-12, so the ground station has about 4 s to see every node past round 2 and not
+    # committed, also on a loaded machine, and the kill lands mid-run
+    extra = ["--link-loss", "0.2", "--peer-timeout", "1.5", "--round-period", "0.5"]
     with NodeFormation(path, tmp_path, extra=extra) as form:
         started = form.wait(
             lambda o: all(
-                o.statuses.get(i, {}).get("round", -1) >= 3 and not o.statuses[i].get("committed")
+                o.statuses.get(i, {}).get("round", -1) >= 2 and not o.statuses[i].get("committed")
                 for i in form.scenario.uav_ids
             ),
             120.0,
