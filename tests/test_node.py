@@ -184,7 +184,11 @@ def _member_bodies(scenario: Scenario, uid: int) -> tuple[dict, dict]:
     """A malformed state body and a well-formed one of a foreign epoch, from ``uid``."""
     epoch = build_epoch(scenario)
     _, msg = dsspa.step(
-        dsspa.init_state(epoch.problem, uid), [], 0, problem=epoch.problem, config=epoch.config
+        dsspa.init_state(epoch.problem, uid, config=epoch.config),
+        [],
+        0,
+        problem=epoch.problem,
+        config=epoch.config,
     )
     good = StateMessage(msg, epoch.members).to_body()
     malformed = {**good, "shares": "not an object"}
@@ -260,7 +264,7 @@ def test_a_smaller_member_list_while_its_member_is_still_heard_is_held_not_follo
     async def announce(f: Formation) -> None:
         await f.until(lambda f: all(f.status(i).round >= 3 for i in f.ids))
         for uid in members:  # each one's true first message of the smaller epoch
-            state = dsspa.init_state(epoch.problem, uid)
+            state = dsspa.init_state(epoch.problem, uid, config=epoch.config)
             _, msg = dsspa.step(state, [], 0, problem=epoch.problem, config=epoch.config)
             bus = f.nodes[uid].bus
             assert bus is not None

@@ -226,42 +226,6 @@ def build_formation(
     return Formation(np.asarray(target_enu_m, float), basis, baseline_m, tuple(out))
 
 
-# --- optimal neighbour ----------------------------------------------------------------
-
-
-def optimal_neighbours(
-    sensor_enu: np.ndarray, target_enu: np.ndarray, baseline_m: float, basis: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """The two optimal neighbours {S_j, S'_j} of S_i (paper §3).
-
-    In S_i's observation-plane frame (X2 toward T's projection, Z2 = n) the target's
-    projection is at (ρ_i, 0); S_j lies in the layer plane with |S_j| = l and
-    |S_j − T| = |S_i − T|, hence x_j = l² / (2 ρ_i), y_j = ±sqrt(l² − x_j²), z_j = 0.
-    The two points are returned in ENU (y_j > 0 first). Raises :class:`GeometryError` when
-    l > 2ρ_i (no such point).
-    """
-    s = np.asarray(sensor_enu, float)
-    t = np.asarray(target_enu, float)
-    d = basis.T @ (t - s)
-    rho = float(np.hypot(d[0], d[1]))
-    if baseline_m > 2.0 * rho:
-        raise GeometryError(
-            f"no optimal neighbour: baseline {baseline_m:.3f} m exceeds twice the sensor's "
-            f"distance from the target axis (2ρ = {2 * rho:.3f} m)"
-        )
-    azimuth = math.atan2(d[1], d[0])
-    x_j = baseline_m**2 / (2.0 * rho)
-    y_j = math.sqrt(max(0.0, baseline_m**2 - x_j**2))
-    frame = basis @ np.array(
-        [
-            [math.cos(azimuth), -math.sin(azimuth), 0.0],
-            [math.sin(azimuth), math.cos(azimuth), 0.0],
-            [0.0, 0.0, 1.0],
-        ]
-    )
-    return s + frame @ np.array([x_j, y_j, 0.0]), s + frame @ np.array([x_j, -y_j, 0.0])
-
-
 # --- rings and slots -------------------------------------------------------------------
 
 
@@ -305,10 +269,10 @@ def unit_pairs(formation: Formation) -> list[tuple[int, int]]:
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray:
-    """Wrap angles to [−π, π] with IEEE remainder (exact, so wrapping twice changes nothing)."""
-    flat = np.asarray(a, float).ravel()
-    wrapped = np.array([math.remainder(v, _TWO_PI) for v in flat], dtype=float)
-    return wrapped.reshape(np.shape(a))
+    """Wrap angles to [−π, π]: a − 2π·rint(a / 2π), elementwise (vectorised; an angle in
+    [−π, π] is returned unchanged, so wrapping twice changes nothing)."""
+    a = np.asarray(a, float)
+    return a - _TWO_PI * np.rint(a / _TWO_PI)
 
 
 _TWO_PI = 2.0 * math.pi
@@ -323,15 +287,15 @@ class ConstraintSet:
 
     def project(self, x: np.ndarray) -> np.ndarray:
         """Ω_X(x): clip the radii to their bounds, wrap the rotations to [−π, π]
-        (the one projection of the project)."""
+        (the one projection of the project); x ``(n,)`` or a stack of rows ``(M, n)``."""
         out = self.clip_radii(x)
-        out[1::2] = wrap_angle(out[1::2])
+        out[..., 1::2] = wrap_angle(out[..., 1::2])
         return out
 
     def clip_radii(self, x: np.ndarray) -> np.ndarray:
         """x with its radii clipped to [ρ_lo, ρ_hi] and its rotations as they are (a copy)."""
         out = np.array(x, float)
-        out[0::2] = np.minimum(np.maximum(out[0::2], self.rho_lo), self.rho_hi)
+        out[..., 0::2] = np.minimum(np.maximum(out[..., 0::2], self.rho_lo), self.rho_hi)
         return out
 
     def contains(self, x: np.ndarray) -> bool:
@@ -383,6 +347,25 @@ def assign_slots(slots_enu: np.ndarray, current_enu: np.ndarray) -> tuple[np.nda
     return perm, float(cost[rows, cols].sum())
 
 
+def _grid_costs(
+    formation: Formation, q: int, rho_m: float, current: np.ndarray, angles: np.ndarray
+) -> np.ndarray:
+    """The minimum-transit cost of layer q at every rotation of ``angles`` ``(G,)``: the
+    slots of every rotation at once, one assignment problem per rotation."""
+    layer = formation.layers[q]
+    step = ring_step(rho_m, formation.baseline_m) if layer.size > 1 else 0.0
+    a = angles[:, None] + step * np.arange(layer.size)[None, :]
+    e1, e2, n = formation.basis.T
+    centre = formation.target_enu_m + layer.offset_m * n
+    slots = centre + rho_m * (np.cos(a)[..., None] * e1 + np.sin(a)[..., None] * e2)
+    dist = np.linalg.norm(current[None, :, None, :] - slots[:, None, :, :], axis=3)
+    out = np.empty(len(angles))
+    for g, c in enumerate(dist):
+        rows, cols = linear_sum_assignment(c)
+        out[g] = c[rows, cols].sum()
+    return out
+
+
 def min_transit_rotation(
     formation: Formation, q: int, rho_m: float, current_enu: np.ndarray, *, grid: int = 720
 ) -> float:
@@ -396,7 +379,7 @@ def min_transit_rotation(
         return assign_slots(layer_slots(formation, q, rho_m, phi), current_enu)[1]
 
     angles = np.linspace(-math.pi, math.pi, grid, endpoint=False)
-    costs = np.array([cost(a) for a in angles])
+    costs = _grid_costs(formation, q, rho_m, np.atleast_2d(current_enu), angles)
     best = float(angles[int(np.argmin(costs))])
     width = 2.0 * math.pi / grid
     res = minimize_scalar(

@@ -47,6 +47,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.optimize import minimize_scalar
 
 from planner.core import formation as fm
 from planner.core import gdop, kernels
@@ -111,7 +112,13 @@ class Problem:
         return self._geo.constraints
 
     @property
-    def _axis(self) -> np.ndarray:
+    def geometry(self) -> SlotGeometry:
+        """The per-slot constants (:class:`planner.core.slots.SlotGeometry`)."""
+        return self._geo
+
+    @property
+    def axis(self) -> np.ndarray:
+        """The layer axis n (ENU unit vector)."""
         return self.formation.basis[:, 2]
 
     @property
@@ -157,82 +164,6 @@ class Problem:
         assert g is not None
         return f, g
 
-    def local_costs_and_gradients(
-        self, uav_ids: list[int], xs: np.ndarray, targets: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """(f_i(x_i), ∇f_i(x_i)) of many nodes at once, each at its own copy and target.
-
-        ``xs`` ``(M, 2(Q+1))``, ``targets`` ``(M, 3)``; returns ``(M,)`` and ``(M, 2(Q+1))``.
-        Vectorised over the nodes (the in-process simulation of large formations uses it);
-        equal to :meth:`local_cost_and_gradient` row by row up to rounding. The ``azel``
-        network GDOP falls back to the row-by-row evaluation.
-        """
-        xs = np.atleast_2d(np.asarray(xs, float))
-        targets = np.atleast_2d(np.asarray(targets, float))
-        if self.objective == "crlb" and self.error_model != "isotropic":
-            pairs = [
-                self.local_cost_and_gradient(i, x, t)
-                for i, x, t in zip(uav_ids, xs, targets, strict=True)
-            ]
-            return np.array([f for f, _ in pairs]), np.array([g for _, g in pairs])
-        geo = self._geo
-        rows = np.array([self.owner_row[i] for i in uav_ids], dtype=int)
-        if self.objective == "paper":
-            return self._paper_batch(uav_ids, rows, xs, targets)
-        p, j_rho, j_phi = geo.slots_batch(xs, self.formation.baseline_m)
-        m = len(rows)
-        dp = np.zeros_like(p)
-        if self.objective == "crlb":
-            costs, g_dp = kernels.network_gdop_batch(p, targets, geo.sigma)
-            costs = costs / self.n_uavs
-            dp += g_dp / self.n_uavs
-        if self.transit_weight > 0.0:
-            now = np.array([self.current_by_id[i] for i in uav_ids])
-            diff = p[np.arange(m), rows] - now
-            costs = costs + self.transit_weight * np.einsum("ij,ij->i", diff, diff)
-            dp[np.arange(m), rows] += 2.0 * self.transit_weight * diff
-        return costs, geo.chain_batch(dp, j_rho, j_phi)
-
-    def _paper_batch(
-        self, uav_ids: list[int], rows: np.ndarray, xs: np.ndarray, targets: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Batched ``paper`` local costs: only the ≤ 3 slots each node's units touch."""
-        geo = self._geo
-        m = len(rows)
-        k = geo.k[rows].astype(int)
-        size = geo.sizes[geo.layer[rows]]
-        # the node's units (row − 1, row) and (row, row + 1) where they exist
-        left = np.stack([rows - 1, rows], axis=1)
-        right = np.stack([rows, rows + 1], axis=1)
-        pairs = np.stack([left, right], axis=1)  # (M, 2, 2)
-        valid = np.stack([k > 0, k < size - 1], axis=1)  # (M, 2)
-        pairs = np.where(valid[..., None], pairs, rows[:, None, None])
-        cols = np.concatenate([pairs.reshape(m, 4), rows[:, None]], axis=1)  # (M, 5)
-        p, j_rho, j_phi = geo.rows_batch(xs, cols, self.formation.baseline_m)
-        t = targets[:, None, :]
-        di = t - p[:, 0:4:2]
-        dj = t - p[:, 1:4:2]
-        sig = geo.sigma
-        si2 = sig[pairs[..., 0]] ** 2
-        sj2 = sig[pairs[..., 1]] ** 2
-        cost, g_i, g_j = kernels.unit_kernel(di, dj, si2, sj2, self.form, self.formation.baseline_m)
-        half = 0.5 * valid
-        with np.errstate(invalid="ignore"):
-            costs = np.sum(np.where(valid, half * cost, 0.0), axis=1)
-        dp = np.zeros_like(p)
-        dp[:, 0:4:2] = np.where(valid[..., None], half[..., None] * g_i, 0.0)
-        dp[:, 1:4:2] = np.where(valid[..., None], half[..., None] * g_j, 0.0)
-        if self.transit_weight > 0.0:
-            now = np.array([self.current_by_id[i] for i in uav_ids])
-            diff = p[:, 4] - now
-            costs = costs + self.transit_weight * np.einsum("ij,ij->i", diff, diff)
-            dp[:, 4] += 2.0 * self.transit_weight * diff
-        q = geo.layer[rows]
-        grads = np.zeros((m, self.dim))
-        grads[np.arange(m), 2 * q] = np.einsum("mkj,mkj->m", dp, j_rho)
-        grads[np.arange(m), 2 * q + 1] = np.einsum("mkj,mkj->m", dp, j_phi)
-        return costs, grads
-
     def global_cost(self, x: np.ndarray, target_enu: np.ndarray | None = None) -> float:
         """Σ_i f_i(x), every node using ``target_enu`` (default: the true target)."""
         return self._global(x, target_enu, want_grad=False)[0]
@@ -249,7 +180,7 @@ class Problem:
         p = fm.slot_positions(np.asarray(x, float), self.formation)
         if self.objective == "crlb":
             return kernels.network_gdop_and_grad(
-                p, t, self._row_sigma(), self.error_model, self._axis, False
+                p, t, self._row_sigma(), self.error_model, self.axis, False
             )[0]
         units = np.array(fm.unit_pairs(self.formation), dtype=int).reshape(-1, 2)
         return float(
@@ -287,7 +218,7 @@ class Problem:
         dp = np.zeros_like(p) if want_grad else None
         if self.objective == "crlb":
             g_val, g_dp = kernels.network_gdop_and_grad(
-                p, t, sig, self.error_model, self._axis, want_grad
+                p, t, sig, self.error_model, self.axis, want_grad
             )
             f = g_val / self.n_uavs
             if dp is not None and g_dp is not None:
@@ -317,7 +248,7 @@ class Problem:
         dp = np.zeros_like(p) if want_grad else None
         if self.objective == "crlb":
             f, g_dp = kernels.network_gdop_and_grad(
-                p, t, sig, self.error_model, self._axis, want_grad
+                p, t, sig, self.error_model, self.axis, want_grad
             )
             if dp is not None and g_dp is not None:
                 dp += g_dp
@@ -344,13 +275,53 @@ class Problem:
 # --- building -------------------------------------------------------------------------------
 
 
+LARGE_LAYER = 64
+"""Above this many UAVs a layer's initial rotation is matched in angular order
+(:func:`cyclic_rotation`): a grid of assignment problems of a thousand UAVs takes minutes."""
+
+
+def cyclic_rotation(formation: fm.Formation, q: int, rho_m: float, current: np.ndarray) -> float:
+    """The rotation of a large layer whose slots, matched to the UAVs in angular order
+    (UAV m of the sorted azimuths to slot (m + s) mod n), are closest in total: every
+    shift s with its best rotation (the circular mean of the offsets), then a bounded
+    refinement of the best one. O(n²) instead of a grid of assignment problems."""
+    layer = formation.layers[q]
+    e1, e2, axis = formation.basis.T
+    d = current - (formation.target_enu_m + layer.offset_m * axis)
+    theta = np.sort(np.arctan2(d @ e2, d @ e1))
+    pos = current[np.argsort(np.arctan2(d @ e2, d @ e1))]
+    n = len(theta)
+    step = fm.ring_step(rho_m, formation.baseline_m) if n > 1 else 0.0
+    slot_k = (np.arange(n)[None, :] + np.arange(n)[:, None]) % n  # (shift, m)
+    off = theta[None, :] - slot_k * step
+    phi = np.arctan2(np.sin(off).sum(axis=1), np.cos(off).sum(axis=1))  # (shift,)
+
+    def cost(p: float, k: np.ndarray) -> float:
+        a = p + k * step
+        slots = formation.target_enu_m + layer.offset_m * axis
+        slots = slots + rho_m * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2)
+        return float(np.sum(np.linalg.norm(slots - pos, axis=1)))
+
+    costs = [cost(float(phi[s]), slot_k[s]) for s in range(n)]
+    best = int(np.argmin(costs))
+    res = minimize_scalar(
+        lambda p: cost(p, slot_k[best]),
+        bounds=(phi[best] - step / 2, phi[best] + step / 2),
+        method="bounded",
+        options={"xatol": 1e-10},
+    )
+    out = float(res.x) if res.fun <= costs[best] else float(phi[best])
+    return float(fm.wrap_angle(out))
+
+
 def initial_decision(
     formation: fm.Formation, current_by_id: dict[int, np.ndarray], *, grid: int = 720
 ) -> np.ndarray:
     """The common initial decision x_init from the UAVs' current positions.
 
     ρ_q = the layer's mean distance from the target axis, clipped to [ρ_lo,q, ρ_hi,q];
-    φ_q = the minimum-transit rotation of the layer at that radius.
+    φ_q = the minimum-transit rotation of the layer at that radius (in angular order above
+    ``LARGE_LAYER`` UAVs).
     """
     x = np.empty(formation.dim)
     e1, e2, _ = formation.basis.T
@@ -361,7 +332,10 @@ def initial_decision(
         rho = float(np.clip(rho, layer.rho_lo_m, layer.rho_hi_m))
         g = grid if layer.size <= 30 else max(90, grid // 4)
         x[2 * q] = rho
-        x[2 * q + 1] = fm.min_transit_rotation(formation, q, rho, cur, grid=g)
+        if layer.size > LARGE_LAYER:
+            x[2 * q + 1] = cyclic_rotation(formation, q, rho, cur)
+        else:
+            x[2 * q + 1] = fm.min_transit_rotation(formation, q, rho, cur, grid=g)
     return x
 
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import asyncio
 import logging
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from enum import Enum
 from typing import Any
 
@@ -128,12 +128,13 @@ class EpochRunner:
         """Run one epoch until it commits, changes, or the node is stopped."""
         book = self._begin(epoch)
         problem, config = epoch.problem, epoch.config
-        state = dsspa.init_state(problem, self.me)
+        state = dsspa.init_state(problem, self.me, config=config)
         state, msg = dsspa.step(state, [], 0, problem=problem, config=config)
         carried, self._carry = self._carry, []
         if carried:  # messages of this epoch that arrived while the last one ended
             self._absorb(carried, epoch, book)
         committed = False
+        heard_at: dict[int, int] = {}  # neighbour -> last round one of its messages was used
         for t in range(1, epoch.max_rounds):
             if self.stop.is_set():
                 return Outcome.STOPPED
@@ -150,7 +151,9 @@ class EpochRunner:
             left = self.options.round_period_s - (self.clock() - started)
             if left > 0 and await pause(self.stop, left):
                 return Outcome.STOPPED
-            state, msg = dsspa.step(state, book.inbox(t), t, problem=problem, config=config)
+            inbox = book.inbox(t)
+            heard_at.update((m.sender, t) for m in inbox)
+            state, msg = dsspa.step(state, inbox, t, problem=problem, config=config)
             self._report(epoch, state, t)
             if state.agreement.committed is not None and not committed:
                 committed = True
@@ -160,7 +163,7 @@ class EpochRunner:
                 # a last message, marked final, so that no neighbour waits for us again
                 publish_state(self.bus, self.status, epoch, msg, final=True, seals=self.seals)
                 return Outcome.COMMITTED
-        raise PlannerError(f"no committed plan after {epoch.max_rounds} rounds")
+        raise PlannerError(no_commit_message(book.neighbours, heard_at, epoch))
 
     def _begin(self, epoch: Epoch) -> RoundBook:
         me, st = self.me, self.status
@@ -295,8 +298,7 @@ class EpochRunner:
         self._plan_now = state.agreement.rejected
         st.round = t
         st.local_cost = state.local_cost
-        target = dsspa.target_estimate(epoch.problem, epoch.config, self.me, t)
-        self.last_x = (state.x, target)
+        self.last_x = (state.x, dsspa.node_target(state))
         st.disagreement = state.disagreement
         st.converged = state.converged
         st.rejected = self.rejections()
@@ -323,6 +325,16 @@ class EpochRunner:
                 state.local_cost,
                 state.disagreement,
             )
+
+
+def no_commit_message(neighbours: Iterable[int], heard_at: dict[int, int], epoch: Epoch) -> str:
+    """Why an epoch ran out of rounds: the neighbours whose messages were not used in the
+    last window (``heard_at``: neighbour -> last round one of its messages was used) are
+    the ones the graph cut this node off from."""
+    window, last = epoch.schedule.window, epoch.max_rounds - 1
+    silent = sorted(j for j in neighbours if last - heard_at.get(j, -1) > window)
+    cut = f"; neighbours {silent} not heard in the last {window} rounds" if silent else ""
+    return f"no committed plan after {epoch.max_rounds} rounds{cut}"
 
 
 def _note_status(book: RoundBook, sender: int, body: dict[str, Any], epoch: Epoch) -> None:
