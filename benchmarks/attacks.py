@@ -94,7 +94,7 @@ def main() -> int:
     p.add_argument("--scenario", default="altitude-exp2")
     p.add_argument("--round-period", type=float, default=0.2)
     p.add_argument("--flood-s", type=float, default=10.0)
-    p.add_argument("--victim", type=int, default=9)
+    p.add_argument("--victim", type=int, default=6)
     p.add_argument("--runs", nargs="+", default=["clean", "flood", "deep", "token"])
     args = p.parse_args()
     results = []
