@@ -92,7 +92,7 @@ def one_run(kind: str, args: argparse.Namespace, workdir: Path) -> dict:
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--scenario", default="altitude-exp2")
-    p.add_argument("--round-period", type=float, default=0.2)
+    p.add_argument("--round-period", type=float, default=0.5)
     p.add_argument("--flood-s", type=float, default=10.0)
     p.add_argument("--victim", type=int, default=6)
     p.add_argument("--runs", nargs="+", default=["clean", "flood", "deep", "token"])

@@ -26,6 +26,7 @@ REASONS = (
     "non_member",
     "bad_value",
     "forged",
+    "impersonated",
     "replayed",
     "dropped_by_link_model",
 )
@@ -379,3 +380,16 @@ def test_a_busy_port_is_a_mesh_error_and_a_late_seed_is_still_joined() -> None:
             seed.close()
     finally:
         early.close()
+
+
+def test_an_oversized_put_is_counted_without_being_read(pair) -> None:
+    from links.mesh.wire import MAX_MESSAGE_BYTES
+
+    a, b, _ = pair
+    a.put_raw("parallax/zt/state/1", b"PX" + bytes(MAX_MESSAGE_BYTES))
+    a.publish("state", 0, {"x": [0, 0]})  # after the big one: arrives after it
+    assert [e.round for e in b.receive(5.0)] == [0]
+    assert b.rejections()["oversized"] == 1
+    assert zenoh_config().get_json("transport/link/rx/max_message_size") == str(
+        4 * MAX_MESSAGE_BYTES
+    )

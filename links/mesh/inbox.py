@@ -191,6 +191,18 @@ class Inbox:
                 loop.call_soon_threadsafe(event.set)
         return env
 
+    @property
+    def max_bytes(self) -> int:
+        """The size cap of a message (``oversized`` above it)."""
+        return self._spec.max_bytes
+
+    def refuse_oversized(self, size: int) -> None:
+        """Count a message the transport dropped for its size before handing it over."""
+        with self._cond:
+            self._messages += 1
+            self._bytes += size
+        self._count(Reason.OVERSIZED)
+
     def _count(self, reason: Reason) -> None:
         with self._cond:
             self._rejections[reason.value] += 1

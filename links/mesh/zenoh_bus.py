@@ -33,11 +33,14 @@ from links.mesh.endpoints import ENDPOINT_RE as _ENDPOINT_RE
 from links.mesh.endpoints import is_loopback_endpoint
 from links.mesh.errors import MeshConfigError, MeshError
 from links.mesh.keys import PUBLISHED_KINDS
-from links.mesh.wire import VECTOR_KINDS
+from links.mesh.wire import MAX_MESSAGE_BYTES, VECTOR_KINDS
 
 log = logging.getLogger(__name__)
 
 LOOPBACK_LISTEN = "tcp/127.0.0.1:0"
+ZENOH_MAX_MESSAGE_BYTES = 4 * MAX_MESSAGE_BYTES
+"""The largest message Zenoh reassembles (its default is 1 GiB); the wire's own cap is
+checked again on every payload, before it is copied."""
 def _check_endpoints(field: str, endpoints: Sequence[str], allow_non_loopback: bool) -> list[str]:
     out = []
     for i, ep in enumerate(endpoints):
@@ -94,6 +97,8 @@ def zenoh_config(
     connect_eps = _check_endpoints("connect", list(connect), allow_non_loopback)
     settings = {
         "mode": json.dumps("peer"),
+        # Zenoh itself refuses to reassemble anything much larger than a message may be
+        "transport/link/rx/max_message_size": json.dumps(ZENOH_MAX_MESSAGE_BYTES),
         "scouting/multicast/enabled": "false",
         "listen/endpoints": json.dumps(listen_eps),
         "connect/endpoints": json.dumps(connect_eps),
@@ -139,6 +144,10 @@ class ZenohBus(Bus):
             if sample.kind != zenoh.SampleKind.PUT:
                 return
             try:
+                size = len(sample.payload)
+                if size > inbox.max_bytes:  # not even copied into Python
+                    inbox.refuse_oversized(size)
+                    return
                 inbox.offer(sample.payload.to_bytes(), str(sample.key_expr))
             except Exception as exc:  # never raise into Zenoh's thread (offer does not)
                 log.debug("dropping a sample: %s", type(exc).__name__)
