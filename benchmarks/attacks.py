@@ -8,7 +8,8 @@ mid-run; an outsider without the key (``tests/attacker.py``) acts once every nod
 round 3. Runs: ``clean``; ``flood`` (1 MiB messages on every member's state key, 20 a
 second for ``--flood-s`` seconds); ``deep`` (2000 messages of JSON nested 500 deep, as
 the old envelope and as unsigned frames); ``token`` (UAV ``--victim`` killed with
-SIGKILL and its liveliness token declared by the outsider at once). Printed per run:
+SIGKILL and its liveliness token declared by the outsider at once; ``kill``, the same
+without the token, is what to compare it with). Printed per run:
 commit time (the slowest node's join → commit), whether every plan is the clean run's
 bit for bit (``token``: the survivors agree on a plan without the victim), the largest
 RSS growth of a node from round 3 to 2 s after the last commit, and the rejects counted.
@@ -57,9 +58,10 @@ def one_run(kind: str, args: argparse.Namespace, workdir: Path) -> dict:
                 bad.flood_oversized(args.flood_s)
             elif kind == "deep":
                 bad.deep(2000)
-            elif kind == "token":
+            elif kind in ("kill", "token"):
                 os.kill(form.procs[args.victim].pid, signal.SIGKILL)
-                bad.fake_token(args.victim)
+                if kind == "token":
+                    bad.fake_token(args.victim)
                 form.exit_codes[args.victim] = form.procs[args.victim].stop(5.0)
                 alive = [i for i in ids if i != args.victim]
             done = form.wait(lambda o: form.all_phase(("committed",), alive), 600.0)
@@ -95,7 +97,7 @@ def main() -> int:
     p.add_argument("--round-period", type=float, default=0.5)
     p.add_argument("--flood-s", type=float, default=10.0)
     p.add_argument("--victim", type=int, default=6)
-    p.add_argument("--runs", nargs="+", default=["clean", "flood", "deep", "token"])
+    p.add_argument("--runs", nargs="+", default=["clean", "flood", "deep", "kill", "token"])
     args = p.parse_args()
     results = []
     with tempfile.TemporaryDirectory(prefix="parallax-attacks-") as tmp:

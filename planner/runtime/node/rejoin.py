@@ -1,0 +1,178 @@
+"""A node that starts again: its own stored plan, the formation's, or one clear line.
+
+On start, before it plans, a node looks for what an earlier life of it left:
+
+- **its stored plan** (``<state-dir>/<mission>-uav<id>-plan.json``) with the session
+  file beside it (``…-session.json``: the digest of the mission key the plan was made
+  under, the plan's digest and whether the mission upload was verified). The plan is
+  used again if it reads, its digest is that of its ``x``, its epoch number is that of
+  its member list, this UAV is a member, and it was made under the same mission key; the
+  node then announces itself committed and re-uploads (or re-verifies) its mission. A
+  plan that does not check out is one clear error, never flown.
+- **the formation's state**, from the members' signed heartbeats: if a majority of the
+  other members have committed one plan (same digest and member list), the node asks
+  one of them for it (info query), checks it and adopts it, or, if the plan leaves it
+  out, says so and exits non-zero. If a majority is planning already, the formation
+  started without this node's state (it restarted mid-plan): it cannot rejoin that
+  epoch and says so; the others plan around it.
+
+A majority is needed each time, so one member cannot make a restarted node quit or fly
+a plan of its choosing.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from links.mesh.wire import Envelope
+from planner.errors import PlannerError, ScenarioError
+from planner.plan.document import Plan, digest_of
+from planner.plan.read import load_plan, parse_plan
+from planner.scenario import Scenario
+
+BUSY_PHASES = frozenset({"planning", "committed", "uploading", "verified"})
+"""Phases of a member that is past joining: a newcomer cannot start epoch 0 with it."""
+DONE_PHASES = frozenset({"committed", "uploading", "verified"})
+
+
+def plan_path(state_dir: Path, mission: str, me: int) -> Path:
+    return state_dir / f"{mission}-uav{me}-plan.json"
+
+
+def session_path(state_dir: Path, mission: str, me: int) -> Path:
+    return state_dir / f"{mission}-uav{me}-session.json"
+
+
+def key_digest(key: bytes | None) -> str | None:
+    return None if key is None else hashlib.sha256(b"parallax-session:" + key).hexdigest()[:16]
+
+
+def write_session(
+    state_dir: Path, mission: str, me: int, key: bytes | None, digest: str, uploaded: bool
+) -> None:
+    """The session file beside the plan (atomically, like the plan)."""
+    path = session_path(state_dir, mission, me)
+    tmp = path.with_suffix(".json.tmp")
+    doc = {"key": key_digest(key), "plan_digest": digest, "uploaded": uploaded}
+    with tmp.open("w", encoding="utf-8") as fh:
+        json.dump(doc, fh)
+        fh.flush()
+        os.fsync(fh.fileno())
+    tmp.replace(path)
+
+
+@dataclass(frozen=True)
+class Stored:
+    """A plan an earlier life stored, checked; ``uploaded``: its mission was verified."""
+
+    plan: Plan
+    uploaded: bool
+
+
+def check_plan(plan: Plan, scenario: Scenario, me: int, where: str) -> None:
+    """The checks of a committed plan for this node; PlannerError naming what fails."""
+    c = plan.commit
+    if c is None or plan.x is None:
+        raise PlannerError(f"{where}: not a committed plan")
+    if plan.mission != scenario.name:
+        raise PlannerError(f"{where}: a plan of mission {plan.mission!r}")
+    if digest_of(plan.x) != c.plan_digest:
+        raise PlannerError(f"{where}: its digest {c.plan_digest} is not that of its plan")
+    if not set(c.members) <= set(scenario.uav_ids):
+        raise PlannerError(f"{where}: members {list(c.members)} are not the scenario's")
+    if c.epoch != len(scenario.uav_ids) - len(c.members):
+        raise PlannerError(f"{where}: epoch {c.epoch} does not match its {len(c.members)} members")
+    if me not in c.members or tuple(u.id for u in plan.uavs) != tuple(sorted(c.members)):
+        raise PlannerError(f"{where}: UAV {me} is not a member of it")
+
+
+def stored(state_dir: Path, scenario: Scenario, me: int, key: bytes | None) -> Stored | None:
+    """This node's stored plan if an earlier life of it, under this key, made one.
+
+    Raises:
+        PlannerError: a plan is there but does not check out (it is never flown then).
+    """
+    path = plan_path(state_dir, scenario.name, me)
+    session = session_path(state_dir, scenario.name, me)
+    if not path.exists() or not session.exists():
+        return None
+    try:
+        doc = json.loads(session.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        doc = None
+    if not isinstance(doc, dict) or doc.get("key") != key_digest(key):
+        return None  # another mission's (another key): plan anew, it will be replaced
+    try:
+        plan = load_plan(path)
+    except (ScenarioError, OSError) as exc:
+        raise PlannerError(f"stored plan {path}: {exc}") from None
+    check_plan(plan, scenario, me, f"stored plan {path}")
+    assert plan.commit is not None
+    if doc.get("plan_digest") != plan.commit.plan_digest:
+        raise PlannerError(f"stored plan {path}: not the plan of its session file")
+    return Stored(plan, doc.get("uploaded") is True)
+
+
+@dataclass(frozen=True)
+class Formation:
+    """What a majority of the other members' heartbeats say.
+
+    ``kind``: ``"fresh"`` (no majority past joining), ``"committed"`` (a majority
+    committed ``digest`` with ``members``), or ``"busy"`` (a majority is planning or has
+    committed, but not one plan).
+    """
+
+    kind: str
+    digest: str | None = None
+    members: tuple[int, ...] = ()
+    epoch: int = 0
+    holders: tuple[int, ...] = ()
+
+
+def judge_beats(beats: Mapping[int, Envelope], scenario: Scenario, me: int) -> Formation:
+    """The formation's state from the latest heartbeat of each member."""
+    others = [j for j in scenario.uav_ids if j != me]
+    need = len(others) // 2 + 1
+    busy, commits = 0, {}
+    for j in others:
+        env = beats.get(j)
+        body: dict[str, Any] = {} if env is None else env.body
+        if body.get("phase") not in BUSY_PHASES:
+            continue
+        busy += 1
+        members = body.get("members")
+        if body.get("phase") in DONE_PHASES and isinstance(members, list):
+            key = (body.get("plan_digest"), tuple(m for m in members if type(m) is int))
+            commits.setdefault(key, []).append(j)
+    for (digest, members), holders in commits.items():
+        if isinstance(digest, str) and len(holders) >= need:
+            epoch = len(scenario.uav_ids) - len(members)
+            return Formation("committed", digest, members, epoch, tuple(holders))
+    return Formation("busy" if busy >= need else "fresh")
+
+
+def adopt(info: Mapping[str, Any], formation: Formation, scenario: Scenario, me: int) -> Plan:
+    """The plan a member answered with, if it is the one the majority committed.
+
+    Raises:
+        PlannerError: it is not, or it leaves this node out.
+    """
+    try:
+        plan = parse_plan(info.get("plan"))
+    except ScenarioError as exc:
+        raise PlannerError(f"the formation's plan does not read: {exc}") from None
+    if plan.commit is None or plan.commit.plan_digest != formation.digest:
+        raise PlannerError("the plan a member sent is not the one the formation committed")
+    if me not in formation.members:
+        raise PlannerError(
+            f"the formation committed plan {formation.digest} (epoch {formation.epoch}) "
+            f"without UAV {me}; it cannot rejoin"
+        )
+    check_plan(plan, scenario, me, "the formation's plan")
+    return plan
