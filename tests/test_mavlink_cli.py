@@ -122,8 +122,9 @@ def test_bad_plan_names_the_field(plan_file, plan_uav) -> None:
 def test_unknown_uav_and_bad_url(plan_file) -> None:
     r = upload("udpout:127.0.0.1:9", plan_file(), "--id", "42")
     assert r.returncode == 2 and "no UAV with id 42" in r.stderr
-    r = upload("bogus:thing", plan_file(), "--id", "1")
-    assert r.returncode == 1 and "unknown scheme" in r.stderr
+    r = upload("bogus:thing", plan_file(), "--id", "1")  # bad input: status 2, one line
+    assert r.returncode == 2 and "--vehicle" in r.stderr and "unknown pymavlink scheme" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
 
 
 def test_mock_vehicle_stops_cleanly_on_sigint() -> None:

@@ -115,7 +115,7 @@ def test_wrong_target_system_is_not_accepted(mock_vehicle) -> None:
 def test_zero_position_is_never_returned(mock_vehicle) -> None:
     mock = mock_vehicle(persona=Persona.ardupilot(), position_fix_after_s=2.5, position_s=0.05)
     with PymavlinkVehicle.connect(mock.client_url, heartbeat_timeout_s=3) as v:
-        with pytest.raises(NoPositionError, match="invalid"):
+        with pytest.raises(NoPositionError, match="estimator to know its position"):
             v.position(timeout_s=0.3)
         pos = v.position(timeout_s=5.0)
     assert (pos.lat_deg, pos.lon_deg) == pytest.approx((47.397742, 8.545594))

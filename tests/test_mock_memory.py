@@ -122,8 +122,8 @@ def test_position_waits_for_the_fix_in_virtual_time() -> None:
         start_enu_m=(10.0, 0.0, 20.0),
     )
     v = MemoryVehicle(config, clock=clock)
-    with pytest.raises(NoPositionError, match="invalid"):
-        v.position(timeout_s=5.0)  # (0, 0) until the EKF origin is set
+    with pytest.raises(NoPositionError, match="estimator to know its position"):
+        v.position(timeout_s=5.0)  # (0, 0) until the EKF uses GPS
     pos = v.position(timeout_s=30.0)
     assert 20.0 <= clock() < 21.0
     home = v.home(timeout_s=1.0)

@@ -7,6 +7,14 @@ home item: the mission is uploaded and read back as it is.
 
 Both backends (:mod:`links.mavlink.vehicle`, :mod:`links.mavlink.mavsdk_backend`) go
 through :func:`to_wire` and :func:`from_wire`, so the rule lives in one place.
+
+ArduPilot also keeps less of an item than it is sent (measured on 4.7 SITL): the yaw
+(param4) of ``NAV_WAYPOINT``, ``NAV_TAKEOFF`` and ``NAV_LOITER_UNLIM`` reads back as 0
+whatever was sent (NaN included), and a command without a position
+(``CONDITION_YAW``) reads back in ``MAV_FRAME_GLOBAL``. :func:`as_stored` gives what a
+read-back of an item should show, which is what the items are compared against; and
+:func:`keeps_nav_yaw` tells the mission builder to carry a heading in a
+``CONDITION_YAW`` item instead.
 """
 
 from __future__ import annotations
@@ -41,6 +49,32 @@ class Autopilot(enum.Enum):
     def home_at_seq0(self) -> bool:
         """True when the autopilot keeps home as mission item 0."""
         return self is Autopilot.ARDUPILOT
+
+
+_NAV_YAW_COMMANDS = frozenset(
+    (_M.MAV_CMD_NAV_WAYPOINT, _M.MAV_CMD_NAV_TAKEOFF, _M.MAV_CMD_NAV_LOITER_UNLIM)
+)
+_NO_POSITION_COMMANDS = frozenset((_M.MAV_CMD_CONDITION_YAW,))
+
+
+def keeps_nav_yaw(autopilot: Autopilot) -> bool:
+    """True when the autopilot flies the yaw (param4) of its navigation items."""
+    return autopilot is not Autopilot.ARDUPILOT
+
+
+def as_stored(items: Sequence[MissionItem], autopilot: Autopilot) -> tuple[MissionItem, ...]:
+    """The items as ``autopilot`` reports them on read-back (see the module)."""
+    if autopilot is not Autopilot.ARDUPILOT:
+        return tuple(items)
+    out = []
+    for it in items:
+        if it.command in _NAV_YAW_COMMANDS:
+            out.append(replace(it, param4=0.0))
+        elif it.command in _NO_POSITION_COMMANDS:
+            out.append(replace(it, frame=_M.MAV_FRAME_GLOBAL))
+        else:
+            out.append(it)
+    return tuple(out)
 
 
 def home_placeholder(template: MissionItem | None = None) -> MissionItem:

@@ -4,15 +4,19 @@ One tree, rooted at :class:`MavlinkError`:
 
 - :class:`UrlError` — a connection URL is malformed (also a ``ValueError``).
 - :class:`MavlinkConnectionError` — a link could not be opened.
+- :class:`LinkClosedError` — an open link ended (TCP EOF or reset, serial device gone);
+  a subclass of :class:`MavlinkConnectionError`.
 - :class:`MavlinkTimeoutError` — the vehicle did not answer in time (no heartbeat, no
   position, a mission transfer ran out of retries); carries ``what`` and ``timeout_s``.
-- :class:`NoPositionError` — only an invalid position (0, 0 or out of range) arrived
-  before the timeout; a subclass of :class:`MavlinkTimeoutError`.
+- :class:`NoPositionError` — no position fit to use (no 3D fix, estimator not ready, no
+  home, (0, 0)) arrived before the timeout; a subclass of :class:`MavlinkTimeoutError`.
 - :class:`MissionNackError` — the vehicle refused a mission transfer with a
   ``MISSION_ACK`` other than ``MAV_MISSION_ACCEPTED``; carries the ``MAV_MISSION_RESULT``
   value and its name.
 - :class:`MissionProtocolError` — the other side broke the mission protocol (wrong
-  sequence, wrong mission type, premature ACK).
+  sequence, wrong mission type, premature ACK, an item asked for too often).
+- :class:`MissionTooLongError` — a read-back's MISSION_COUNT exceeds what it accepts;
+  a subclass of :class:`MissionProtocolError`, carries ``count`` and ``limit``.
 - :class:`MissionMismatchError` — the read-back mission differs from the uploaded one;
   carries the list of differences.
 - :class:`CommandError` — a ``COMMAND_LONG`` was answered with a failing ``COMMAND_ACK``.
@@ -44,6 +48,11 @@ class MavlinkConnectionError(MavlinkError):
     """A link could not be opened (socket error, serial device missing)."""
 
 
+class LinkClosedError(MavlinkConnectionError):
+    """An open link ended: the vehicle closed or reset the TCP connection, or the
+    serial device failed."""
+
+
 class MavlinkTimeoutError(MavlinkError, TimeoutError):
     """Nothing (valid) arrived in time.
 
@@ -60,7 +69,7 @@ class MavlinkTimeoutError(MavlinkError, TimeoutError):
 
 
 class NoPositionError(MavlinkTimeoutError):
-    """No valid position arrived (ArduPilot reports 0, 0 until its EKF origin is set)."""
+    """No position fit to use arrived (see :mod:`links.mavlink.readiness`)."""
 
 
 class MissionNackError(MavlinkError):
@@ -81,6 +90,23 @@ class MissionNackError(MavlinkError):
 
 class MissionProtocolError(MavlinkError):
     """The other side broke the mission protocol."""
+
+
+class MissionTooLongError(MissionProtocolError):
+    """A read-back announced more items than it accepts.
+
+    Attributes:
+        count: the MISSION_COUNT the vehicle sent.
+        limit: the most items accepted.
+    """
+
+    def __init__(self, count: int, limit: int) -> None:
+        self.count = int(count)
+        self.limit = int(limit)
+        super().__init__(
+            f"the vehicle reports {self.count} mission items, more than the {self.limit} "
+            "this read-back accepts"
+        )
 
 
 class MissionMismatchError(MavlinkError):

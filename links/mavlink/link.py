@@ -9,13 +9,16 @@ operation the planner uses: upload, read back, compare by meaning.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
-from links.mavlink.autopilots import Autopilot
-from links.mavlink.errors import MissionMismatchError
+from links.mavlink.autopilots import Autopilot, as_stored
+from links.mavlink.errors import MissionMismatchError, MissionTooLongError
 from links.mavlink.items import DEFAULT_TOLERANCE, MissionItem, Tolerance, compare_missions
+
+Progress = Callable[[str], None]
+"""Called with one line saying what a long wait still waits for."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,7 +57,8 @@ class VehicleInfo:
 
 def valid_position(lat_deg: float, lon_deg: float) -> bool:
     """False for (0, 0) — what ArduPilot reports before its EKF origin is set — and for
-    non-finite or out-of-range values."""
+    non-finite or out-of-range values. (A position fit to use needs more: a fix and a
+    home, see :mod:`links.mavlink.readiness`.)"""
     if not (math.isfinite(lat_deg) and math.isfinite(lon_deg)):
         return False
     if lat_deg == 0.0 and lon_deg == 0.0:
@@ -67,13 +71,17 @@ class VehicleLink(Protocol):
 
     info: VehicleInfo
 
+    def wait_ready(
+        self, timeout_s: float = ..., progress: Progress | None = ...
+    ) -> tuple[GlobalPosition, HomePosition]: ...
+
     def position(self, timeout_s: float = ...) -> GlobalPosition: ...
 
     def home(self, timeout_s: float = ...) -> HomePosition: ...
 
     def upload_mission(self, items: Sequence[MissionItem]) -> None: ...
 
-    def download_mission(self) -> tuple[MissionItem, ...]: ...
+    def download_mission(self, max_items: int | None = ...) -> tuple[MissionItem, ...]: ...
 
     def start_mission(self, timeout_s: float = ...) -> None: ...
 
@@ -94,8 +102,50 @@ def upload_and_verify(
     """
     sent = [it.with_seq(i) for i, it in enumerate(items)]
     link.upload_mission(sent)
-    got = link.download_mission()
-    diffs = compare_missions(sent, list(got), tolerance)
+    got = link.download_mission(max_items=len(sent))
+    diffs = compare_missions(as_stored(sent, link.info.autopilot), list(got), tolerance)
     if diffs:
         raise MissionMismatchError(diffs)
     return got
+
+
+@dataclass(frozen=True, slots=True)
+class MissionCheck:
+    """What :func:`check_mission` found.
+
+    Attributes:
+        matches: the vehicle holds exactly the expected mission (by meaning).
+        differences: one line per difference (empty when it matches).
+        items: the items read back (empty when the vehicle held too many to read).
+    """
+
+    matches: bool
+    differences: tuple[str, ...]
+    items: tuple[MissionItem, ...]
+
+
+def check_mission(
+    link: VehicleLink,
+    expected: Sequence[MissionItem],
+    tolerance: Tolerance = DEFAULT_TOLERANCE,
+) -> MissionCheck:
+    """Read the vehicle's mission back and compare it with ``expected`` (nothing is
+    uploaded: a mission being flown is left alone).
+
+    A vehicle holding more items than ``expected`` (plus a margin) is reported as a
+    difference without reading them all.
+
+    Raises:
+        MavlinkError: the read-back failed (timeout, NACK, link closed).
+    """
+    want = as_stored([it.with_seq(i) for i, it in enumerate(expected)], link.info.autopilot)
+    try:
+        got = link.download_mission(max_items=len(want) + _CHECK_MARGIN_ITEMS)
+    except MissionTooLongError as exc:
+        return MissionCheck(False, (f"item count {len(want)} != {exc.count}",), ())
+    diffs = compare_missions(want, list(got), tolerance)
+    return MissionCheck(not diffs, tuple(diffs), got)
+
+
+_CHECK_MARGIN_ITEMS = 16
+"""How many items more than expected :func:`check_mission` still reads back."""

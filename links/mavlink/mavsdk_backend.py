@@ -3,25 +3,30 @@
 MAVSDK 4 (``from mavsdk.asyncio import Mavsdk, Configuration``) runs the MAVLink
 connection and the mission protocol in its C++ core; this backend uses its
 ``mission_raw`` plugin (items exactly as ``MISSION_ITEM_INT``) and ``telemetry`` for the
-position and home. The link is synchronous like the pymavlink backend: each call runs
-on a private asyncio event loop (:class:`asyncio.Runner`) owned by the object, closed by
-:meth:`MavsdkVehicle.close`.
+position, fix, health and home. The link is synchronous like the pymavlink backend: each
+call runs on a private asyncio event loop (:class:`asyncio.Runner`) owned by the object,
+closed by :meth:`MavsdkVehicle.close`.
 
-MAVSDK needs the vehicle's heartbeat from component 1 and answers only
-``MISSION_REQUEST_INT``; URLs are converted to its spelling (``udpin://``, ``tcpout://``).
-ArduPilot's home item is handled by :mod:`links.mavlink.autopilots`, as in the other
-backend. MAVSDK's mission results are mapped back to ``MAV_MISSION_RESULT`` names where
-one exists.
+It speaks as ``ComponentType.COMPANION_COMPUTER`` with the ids of
+:class:`~links.mavlink.identity.Identity` (by default the vehicle's system id and
+component 191; heartbeat ``MAV_TYPE_ONBOARD_CONTROLLER``): MAVSDK fixes its ids when it
+is created, so when the vehicle turns out to have another system id than the
+provisional one, the connection is made again with the vehicle's. MAVSDK needs the
+vehicle's heartbeat from component 1 and answers only ``MISSION_REQUEST_INT``; URLs are
+converted to its spelling (``udpin://``, ``tcpout://``). Every transfer ends by the same
+overall deadline as the pymavlink backend's (:meth:`Timeouts.deadline_for`), after which
+MAVSDK's transfer is cancelled: MAVSDK alone waits for ever on a vehicle that cycles its
+requests, and reads back all of a 65 535-item count. Refusals are named by the vehicle's
+own ``MISSION_ACK`` (:mod:`links.mavlink.mavsdk_support`).
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
-import logging
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Coroutine, Sequence
 from dataclasses import replace
 from typing import Any
 
@@ -32,53 +37,20 @@ from links.mavlink.errors import (
     CommandError,
     MavlinkConnectionError,
     MavlinkTimeoutError,
-    MissionNackError,
     NoPositionError,
 )
+from links.mavlink.identity import COMPANION, Identity
 from links.mavlink.items import MissionItem
-from links.mavlink.link import GlobalPosition, HomePosition, VehicleInfo, valid_position
-from links.mavlink.urls import LinkUrl, parse_url
+from links.mavlink.link import GlobalPosition, HomePosition, Progress, VehicleInfo
+from links.mavlink.mavsdk_support import DirectFeed, import_mavsdk, mission_error
+from links.mavlink.readiness import Readiness
+from links.mavlink.timing import DEFAULT_TIMEOUTS, Timeouts
+from links.mavlink.urls import LinkUrl, check_bind, parse_url
 
 _M = dialect
-
-# MAVSDK MissionRawResult name -> the MAV_MISSION_RESULT it stands for.
-_RESULT_TO_MAV: dict[str, int] = {
-    "TOO_MANY_MISSION_ITEMS": _M.MAV_MISSION_NO_SPACE,
-    "DENIED": _M.MAV_MISSION_DENIED,
-    "UNSUPPORTED": _M.MAV_MISSION_UNSUPPORTED,
-    "INVALID_SEQUENCE": _M.MAV_MISSION_INVALID_SEQUENCE,
-    "TRANSFER_CANCELLED": _M.MAV_MISSION_OPERATION_CANCELLED,
-    "INVALID_ARGUMENT": _M.MAV_MISSION_INVALID,
-    "MISSION_TYPE_NOT_CONSISTENT": _M.MAV_MISSION_INVALID,
-    "ERROR": _M.MAV_MISSION_ERROR,
-}
-
-
-_log = logging.getLogger("links.mavlink.mavsdk")
-_logs_routed: list[bool] = []
-
-
-def _route_logs() -> None:
-    """Send MAVSDK's C++ log lines to Python logging instead of stdout (once)."""
-    if _logs_routed:
-        return
-    from mavsdk.logging import log_subscribe
-
-    def on_log(level: Any, message: str, _file: str | None, _line: int) -> bool:
-        _log.debug("%s %s", getattr(level, "name", level), message)
-        return True
-
-    log_subscribe(on_log)
-    _logs_routed.append(True)
-
-
-def _import_mavsdk() -> Any:
-    try:
-        import mavsdk.asyncio as sdk
-    except ImportError as exc:  # pragma: no cover - mavsdk is a dependency
-        raise BackendError(f"the mavsdk package (4.x) is not available: {exc}") from exc
-    _route_logs()
-    return sdk
+_POLL_S = 0.1
+_FEED = ("MISSION_ACK", "GPS_RAW_INT", "EKF_STATUS_REPORT", "HOME_POSITION", "GLOBAL_POSITION_INT")
+_ASK_AGAIN_S = 2.0
 
 
 def _to_sdk(item: MissionItem) -> Any:
@@ -87,33 +59,29 @@ def _to_sdk(item: MissionItem) -> Any:
     return SdkItem(**item.fields())  # mission_raw's items have MISSION_ITEM_INT's fields
 
 
-def _mission_error(exc: Any, operation: str, elapsed_s: float = math.nan) -> Exception:
-    name = getattr(getattr(exc, "result", None), "name", "UNKNOWN")
-    if name == "TIMEOUT":
-        return MavlinkTimeoutError(
-            f"the vehicle during the mission {operation} (MAVSDK)", elapsed_s
-        )
-    if name in _RESULT_TO_MAV:
-        value = _RESULT_TO_MAV[name]
-        mav_name = _M.enums["MAV_MISSION_RESULT"][value].name
-        err = MissionNackError(value, f"{mav_name} (MAVSDK {name})", operation)
-        return err
-    return BackendError(f"MAVSDK mission {operation} failed: {name}")
-
-
 class MavsdkVehicle:
     """A vehicle connected through MAVSDK (use :meth:`connect`)."""
 
-    def __init__(self, runner: asyncio.Runner, sdk: Any, system: Any, info: VehicleInfo) -> None:
+    def __init__(
+        self,
+        runner: asyncio.Runner,
+        sdk: Any,
+        system: Any,
+        info: VehicleInfo,
+        timeouts: Timeouts = DEFAULT_TIMEOUTS,
+    ) -> None:
         self._runner: asyncio.Runner | None = runner
         self._sdk = sdk
         self._system = system
         self.info = info
+        self.timeouts = timeouts
+        self.readiness = Readiness()
         from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
         from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
         self._mission = MissionRawAsync(system)
         self._telemetry = TelemetryAsync(system)
+        self._feed = DirectFeed(system, info.system_id, _FEED)
 
     @classmethod
     def connect(
@@ -122,7 +90,10 @@ class MavsdkVehicle:
         *,
         target_system: int | None = None,
         heartbeat_timeout_s: float = 5.0,
+        timeouts: Timeouts = DEFAULT_TIMEOUTS,
+        identity: Identity = COMPANION,
         autopilot: Autopilot | None = None,
+        allow_all_interfaces: bool = False,
     ) -> MavsdkVehicle:
         """Add the connection and wait for an autopilot (component 1's heartbeat).
 
@@ -130,25 +101,44 @@ class MavsdkVehicle:
             UrlError, MavlinkConnectionError, MavlinkTimeoutError.
         """
         link_url = parse_url(url) if isinstance(url, str) else url
-        sdk_mod = _import_mavsdk()
-        runner = asyncio.Runner()
-        sdk = None
+        check_bind(link_url, allow_all_interfaces=allow_all_interfaces)
+        sdk_url = link_url.mavsdk()
+        end = time.monotonic() + heartbeat_timeout_s
+        source = identity.system_for(target_system)
+        runner, sdk, system, sysid = cls._open(sdk_url, source, identity, target_system, end)
+        if identity.system_id is None and sysid != source:  # speak with the vehicle's id
+            sdk.destroy()
+            runner.close()
+            runner, sdk, system, sysid = cls._open(sdk_url, sysid, identity, sysid, end + 5.0)
         try:
-            config = sdk_mod.Configuration.create_with_component_type(
-                sdk_mod.ComponentType.GROUND_STATION
-            )
-            sdk = sdk_mod.Mavsdk(config)
-            system = runner.run(
-                cls._find(sdk, sdk_mod, link_url.mavsdk(), target_system, heartbeat_timeout_s)
-            )
-            sysid = runner.run(system.get_system_id())
             family = autopilot or {
                 "ARDUPILOT": Autopilot.ARDUPILOT,
                 "PX4": Autopilot.PX4,
             }.get(runner.run(system.autopilot_type()).name, Autopilot.GENERIC)
-            return cls(
-                runner, sdk, system, VehicleInfo(int(sysid), _M.MAV_COMP_ID_AUTOPILOT1, family)
+            info = VehicleInfo(int(sysid), _M.MAV_COMP_ID_AUTOPILOT1, family)
+            return cls(runner, sdk, system, info, timeouts)
+        except BaseException:
+            sdk.destroy()
+            runner.close()
+            raise
+
+    @classmethod
+    def _open(
+        cls, url: str, source: int, identity: Identity, target: int | None, end: float
+    ) -> tuple[asyncio.Runner, Any, Any, int]:
+        """A runner, a Mavsdk speaking as ``source``, the system found, its id."""
+        sdk_mod = import_mavsdk()
+        runner = asyncio.Runner()
+        sdk = None
+        try:
+            config = sdk_mod.Configuration.create_with_component_type(
+                sdk_mod.ComponentType.COMPANION_COMPUTER
             )
+            config.system_id = source
+            config.component_id = identity.component_id
+            sdk = sdk_mod.Mavsdk(config)
+            system = runner.run(cls._find(sdk, sdk_mod, url, target, end))
+            return runner, sdk, system, int(runner.run(system.get_system_id()))
         except BaseException:
             if sdk is not None:
                 sdk.destroy()
@@ -156,14 +146,12 @@ class MavsdkVehicle:
             raise
 
     @staticmethod
-    async def _find(
-        sdk: Any, sdk_mod: Any, url: str, target_system: int | None, timeout_s: float
-    ) -> Any:
+    async def _find(sdk: Any, sdk_mod: Any, url: str, target_system: int | None, end: float) -> Any:
         try:
             await sdk.add_any_connection(url)
         except sdk_mod.MavsdkConnectionError as exc:
             raise MavlinkConnectionError(f"MAVSDK cannot open {url}: {exc}") from exc
-        end = time.monotonic() + timeout_s
+        timeout_s = max(0.0, end - time.monotonic())
         while (left := end - time.monotonic()) > 0:
             system = await sdk.first_autopilot(timeout_s=min(left, 0.5))
             if system is None:
@@ -177,7 +165,7 @@ class MavsdkVehicle:
         who = f"system {target_system}" if target_system else "any vehicle"
         raise MavlinkTimeoutError(f"an autopilot heartbeat from {who} (MAVSDK)", timeout_s)
 
-    def _run(self, coro: Any) -> Any:
+    def _run(self, coro: Coroutine[Any, Any, Any]) -> Any:
         if self._runner is None:
             coro.close()
             raise BackendError("MAVSDK vehicle is closed")
@@ -188,6 +176,7 @@ class MavsdkVehicle:
         if self._runner is None:
             return
         try:
+            self._feed.destroy()
             self._mission.destroy()
             self._telemetry.destroy()
             self._sdk.destroy()
@@ -202,86 +191,119 @@ class MavsdkVehicle:
         self.close()
 
     # -- telemetry ------------------------------------------------------------------------
-    async def _poll(self, getter: Any, valid: Any, timeout_s: float) -> Any:
-        end = time.monotonic() + timeout_s
-        while True:
-            value = await getter()
-            if valid(value):
-                return value
-            if time.monotonic() >= end:
-                return None
-            await asyncio.sleep(0.05)
+    def _ask_streams(self) -> None:
+        """Ask for what readiness needs (best effort, as the pymavlink backend does)."""
+        rates = {_M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0, _M.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0}
+        if self.info.autopilot is Autopilot.ARDUPILOT:
+            rates[_M.MAVLINK_MSG_ID_EKF_STATUS_REPORT] = 2.0
+        comp = self.info.component_id
+        for msg_id, rate_hz in rates.items():
+            self._feed.command(comp, _M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz)
+        self._feed.command(comp, _M.MAV_CMD_REQUEST_MESSAGE, _M.MAVLINK_MSG_ID_HOME_POSITION)
 
-    def position(self, timeout_s: float = 5.0) -> GlobalPosition:
-        """Latest valid position from MAVSDK telemetry (never (0, 0) or NaN).
-
-        Raises:
-            NoPositionError: none within ``timeout_s``.
-        """
-
-        async def go() -> Any:
-            from mavsdk.plugins.telemetry import TelemetryError
-
-            with contextlib.suppress(TelemetryError, TimeoutError):  # it may stream anyway
-                await asyncio.wait_for(self._telemetry.set_rate_position(5.0), 1.0)
-            return await self._poll(
-                self._telemetry.position,
-                lambda p: valid_position(p.latitude_deg, p.longitude_deg),
-                timeout_s,
-            )
-
-        p = self._run(go())
-        if p is None:
-            raise NoPositionError("a valid position (MAVSDK telemetry)", timeout_s)
-        return GlobalPosition(
-            p.latitude_deg, p.longitude_deg, p.absolute_altitude_m, p.relative_altitude_m
-        )
-
-    def home(self, timeout_s: float = 5.0) -> HomePosition:
-        """Home from MAVSDK telemetry (HOME_POSITION).
+    def wait_ready(
+        self,
+        timeout_s: float = 120.0,
+        progress: Progress | None = None,
+        progress_every_s: float = 5.0,
+    ) -> tuple[GlobalPosition, HomePosition]:
+        """Wait for a position fit to use and the home it agrees with, by the rule of
+        :mod:`links.mavlink.readiness` (the messages come through MAVSDK's
+        ``mavlink_direct``).
 
         Raises:
-            MavlinkTimeoutError: no valid home within ``timeout_s``.
+            NoPositionError: not ready within ``timeout_s``; says what was missing.
         """
-        h = self._run(
-            self._poll(
-                self._telemetry.home,
-                lambda h: (
-                    valid_position(h.latitude_deg, h.longitude_deg)
-                    and math.isfinite(h.absolute_altitude_m)
-                ),
+        ready = self.readiness
+        ready.position = ready.home = None
+
+        async def go() -> tuple[GlobalPosition, HomePosition] | None:
+            start = time.monotonic()
+            next_report, next_ask = start + progress_every_s, start
+            while (now := time.monotonic()) - start < timeout_s:
+                if now >= next_ask:
+                    await asyncio.to_thread(self._ask_streams)
+                    next_ask = now + _ASK_AGAIN_S
+                for msg in self._feed.drain():
+                    ready.update(msg)
+                    if (got := ready.ready()) is not None:
+                        return got
+                if progress is not None and now >= next_report:
+                    waited = f"{now - start:.0f} s of {timeout_s:.0f} s"
+                    progress(f"waiting for {ready.waiting_for()} ({waited})")
+                    next_report = now + progress_every_s
+                await asyncio.sleep(_POLL_S)
+            return None
+
+        got = self._run(go())
+        if got is None:
+            raise NoPositionError(
+                "a position fit to use (MAVSDK)",
                 timeout_s,
+                f"still waiting for {ready.waiting_for()}",
             )
-        )
-        if h is None:
-            raise MavlinkTimeoutError("a valid home position (MAVSDK telemetry)", timeout_s)
-        return HomePosition(h.latitude_deg, h.longitude_deg, h.absolute_altitude_m)
+        return got
+
+    def position(self, timeout_s: float = 120.0) -> GlobalPosition:
+        """The vehicle's position, once it is fit to use (:meth:`wait_ready`)."""
+        return self.wait_ready(timeout_s)[0]
+
+    def home(self, timeout_s: float = 120.0) -> HomePosition:
+        """The vehicle's home (HOME_POSITION), with a position fit to use."""
+        return self.wait_ready(timeout_s)[1]
 
     # -- missions -------------------------------------------------------------------------
-    def upload_mission(self, items: Sequence[MissionItem]) -> None:
-        """Upload through ``mission_raw.upload_mission`` (ArduPilot: home placeholder)."""
+    def _bounded(self, call: Any, cancel: Any, operation: str, budget_s: float) -> Any:
+        """Run MAVSDK's transfer ``call()`` within ``budget_s``; on expiry cancel it."""
         from mavsdk.plugins.mission_raw import MissionRawError
 
+        self._feed.drain()
+        t0 = time.monotonic()
+
+        async def go() -> Any:
+            try:
+                return await asyncio.wait_for(call(), budget_s)
+            except TimeoutError:
+                with contextlib.suppress(MissionRawError, TimeoutError):
+                    await asyncio.wait_for(cancel(), 2.0)
+                raise
+
+        try:
+            return self._run(go())
+        except TimeoutError:
+            raise MavlinkTimeoutError(
+                f"the mission {operation} to end", budget_s, "its deadline passed (MAVSDK)"
+            ) from None
+        except MissionRawError as exc:
+            raise mission_error(
+                exc, operation, time.monotonic() - t0, self._feed.last_nack()
+            ) from exc
+
+    def upload_mission(self, items: Sequence[MissionItem]) -> None:
+        """Upload through ``mission_raw.upload_mission`` (ArduPilot: home placeholder)."""
         wire_items = list(to_wire(items, self.info.autopilot))
         if wire_items and not any(it.current for it in wire_items):
             # MAVSDK refuses a mission without exactly one current item (CURRENT_INVALID)
             wire_items[0] = replace(wire_items[0], current=1)
         wire = [_to_sdk(it) for it in wire_items]
-        t0 = time.monotonic()
-        try:
-            self._run(self._mission.upload_mission(wire))
-        except MissionRawError as exc:
-            raise _mission_error(exc, "upload", time.monotonic() - t0) from exc
+        self._bounded(
+            lambda: self._mission.upload_mission(wire),
+            self._mission.cancel_mission_upload,
+            "upload",
+            self.timeouts.deadline_for(len(wire)),
+        )
 
-    def download_mission(self) -> tuple[MissionItem, ...]:
-        """Read back through ``mission_raw.download_mission`` (ArduPilot's home dropped)."""
-        from mavsdk.plugins.mission_raw import MissionRawError
-
-        t0 = time.monotonic()
-        try:
-            raw = self._run(self._mission.download_mission())
-        except MissionRawError as exc:
-            raise _mission_error(exc, "download", time.monotonic() - t0) from exc
+    def download_mission(self, max_items: int | None = None) -> tuple[MissionItem, ...]:
+        """Read back through ``mission_raw.download_mission`` (ArduPilot's home dropped),
+        within the deadline of a ``max_items`` mission (None: ``timeouts.max_items``)."""
+        most = self.timeouts.max_items if max_items is None else max_items
+        most += int(self.info.autopilot.home_at_seq0)
+        raw = self._bounded(
+            self._mission.download_mission,
+            self._mission.cancel_mission_download,
+            "download",
+            self.timeouts.deadline_for(most),
+        )
         return from_wire([MissionItem.from_fields(it) for it in raw], self.info.autopilot)
 
     def start_mission(self, timeout_s: float = 5.0) -> None:
@@ -303,7 +325,7 @@ class MavsdkVehicle:
             name = getattr(getattr(exc, "result", None), "name", "UNKNOWN")
             raise CommandError("MAV_CMD_COMPONENT_ARM_DISARM (MAVSDK)", name) from exc
         except MissionRawError as exc:
-            raise _mission_error(exc, "start") from exc
+            raise mission_error(exc, "start", math.nan, self._feed.last_nack()) from exc
         except TimeoutError as exc:
             raise MavlinkTimeoutError("mission start (MAVSDK)", timeout_s) from exc
         finally:

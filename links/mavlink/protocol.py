@@ -20,9 +20,15 @@ Download (read-back)::
 Timeouts and retries follow the protocol's defaults (:class:`Timeouts`): the message
 last sent is sent again when no answer came within ``count_s`` (MISSION_COUNT,
 MISSION_REQUEST_LIST) or ``item_s`` (items, item requests), at most ``retries`` times in a
-row; each step forward resets the count. After the last retry the transfer fails with
-:class:`~links.mavlink.errors.MavlinkTimeoutError` and tells the vehicle with a
-``MISSION_ACK(MAV_MISSION_OPERATION_CANCELLED)``. A ``MISSION_ACK`` other than
+row; each step forward (a new item requested or received) resets the count. After the
+last retry the transfer fails with :class:`~links.mavlink.errors.MavlinkTimeoutError`
+and tells the vehicle with a ``MISSION_ACK(MAV_MISSION_OPERATION_CANCELLED)``.
+
+Whatever the vehicle does, a transfer ends by its overall deadline, fixed when it
+starts (:meth:`Timeouts.deadline_for`): a vehicle that keeps asking for item 0, or
+cycles 0, 1, 0, 1, resets no timer that could keep it going. An item asked for more
+than ``item_resends`` times over fails the upload at once, and a read-back whose count
+exceeds ``max_items`` fails before any item is asked for. A ``MISSION_ACK`` other than
 ``MAV_MISSION_ACCEPTED`` fails it with :class:`~links.mavlink.errors.MissionNackError`.
 Legacy ``MISSION_REQUEST`` is answered with ``MISSION_ITEM_INT``, as the protocol asks.
 """
@@ -31,7 +37,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 from links.mavlink.codec import Message, dialect, enum_name
@@ -40,40 +46,12 @@ from links.mavlink.errors import (
     MavlinkTimeoutError,
     MissionNackError,
     MissionProtocolError,
+    MissionTooLongError,
 )
 from links.mavlink.items import MissionItem
+from links.mavlink.timing import DEFAULT_TIMEOUTS, Timeouts
 
 _M = dialect
-
-
-@dataclass(frozen=True, slots=True)
-class Timeouts:
-    """Mission protocol timing.
-
-    Attributes:
-        count_s: wait for the answer to MISSION_COUNT / MISSION_REQUEST_LIST, seconds.
-        item_s: wait for the answer to an item or an item request, seconds.
-        retries: resends in a row before giving up.
-    """
-
-    count_s: float = 1.5
-    item_s: float = 0.25
-    retries: int = 5
-
-    def __post_init__(self) -> None:
-        if not (self.count_s > 0 and self.item_s > 0):
-            raise ValueError("timeouts must be positive")
-        if self.retries < 0:
-            raise ValueError("retries must be >= 0")
-
-    @property
-    def worst_case_silence_s(self) -> float:
-        """Time until a transfer to a silent vehicle fails: ``count_s × (retries + 1)``."""
-        return self.count_s * (self.retries + 1)
-
-
-DEFAULT_TIMEOUTS = Timeouts()
-"""The protocol's default timing (1.5 s count, 250 ms items, 5 retries)."""
 
 
 class _Transfer:
@@ -97,6 +75,8 @@ class _Transfer:
         self.done = False
         self.error: MavlinkError | None = None
         self.next_deadline = float("inf")
+        self.deadline = float("inf")
+        self.budget_s = 0.0
         self.resends = 0
         self._last: Message | None = None
         self._retries_left = timeouts.retries
@@ -119,8 +99,16 @@ class _Transfer:
         self._last = msg
         self._waiting_for = waiting_for
         self._wait_s = wait_s
-        self.next_deadline = now + wait_s
+        self.next_deadline = min(now + wait_s, self.deadline)
         return [msg]
+
+    def _set_deadline(self, now: float, budget_s: float) -> None:
+        """Fix the overall deadline ``budget_s`` after ``now`` (the transfer's start)."""
+        self.budget_s = budget_s
+        self.deadline = now + budget_s
+
+    def _progress_text(self) -> str:
+        return ""
 
     def _progress(self) -> None:
         self._retries_left = self.timeouts.retries
@@ -150,6 +138,17 @@ class _Transfer:
         """Handle the passage of time: resend or give up. Returns messages to send."""
         if self.done or now < self.next_deadline or self._last is None:
             return []
+        if now >= self.deadline:
+            progress = self._progress_text()
+            self._finish(
+                MavlinkTimeoutError(
+                    f"the mission {self.operation} to end",
+                    self.budget_s,
+                    f"its deadline passed{', ' + progress if progress else ''} "
+                    f"(last waiting for {self._waiting_for})",
+                )
+            )
+            return [self._cancel()]
         if self._retries_left <= 0:
             total = self._wait_s * (self.timeouts.retries + 1)
             self._finish(
@@ -162,7 +161,7 @@ class _Transfer:
             return [self._cancel()]
         self._retries_left -= 1
         self.resends += 1
-        self.next_deadline = now + self._wait_s
+        self.next_deadline = min(now + self._wait_s, self.deadline)
         return [self._last]
 
 
@@ -186,17 +185,22 @@ class UploadTransfer(_Transfer):
         target_system: int,
         target_component: int,
         mission_type: int = _M.MAV_MISSION_TYPE_MISSION,
-        timeouts: Timeouts = Timeouts(),
+        timeouts: Timeouts = DEFAULT_TIMEOUTS,
     ) -> None:
         super().__init__(mav, target_system, target_component, mission_type, timeouts)
         self.items = tuple(
             replace(it, seq=i, mission_type=mission_type) for i, it in enumerate(items)
         )
         self.highest_requested = -1
+        self.sent_times = [0] * len(self.items)
         self.result: tuple[MissionItem, ...] = ()
+
+    def _progress_text(self) -> str:
+        return f"{self.highest_requested + 1} of {len(self.items)} items asked for"
 
     def start(self, now: float) -> list[Message]:
         """Begin: send MISSION_COUNT."""
+        self._set_deadline(now, self.timeouts.deadline_for(len(self.items)))
         count = self.mav.mission_count_encode(
             self.target_system, self.target_component, len(self.items), self.mission_type
         )
@@ -220,6 +224,16 @@ class UploadTransfer(_Transfer):
             if seq > self.highest_requested:
                 self.highest_requested = seq
                 self._progress()
+            self.sent_times[seq] += 1
+            if self.sent_times[seq] > self.timeouts.item_resends + 1:
+                self._finish(
+                    MissionProtocolError(
+                        f"the vehicle asked for item {seq} of {len(self.items)} "
+                        f"{self.sent_times[seq]} times (at most "
+                        f"{self.timeouts.item_resends + 1}): the upload makes no progress"
+                    )
+                )
+                return [self._cancel()]
             item = self.items[seq].to_message(self.mav, self.target_system, self.target_component)
             last = seq == len(self.items) - 1
             waiting = "MISSION_ACK" if last else f"MISSION_REQUEST for item {seq + 1}"
@@ -256,15 +270,21 @@ class DownloadTransfer(_Transfer):
         target_system: int,
         target_component: int,
         mission_type: int = _M.MAV_MISSION_TYPE_MISSION,
-        timeouts: Timeouts = Timeouts(),
+        timeouts: Timeouts = DEFAULT_TIMEOUTS,
     ) -> None:
         super().__init__(mav, target_system, target_component, mission_type, timeouts)
         self.count: int | None = None
         self._items: list[MissionItem] = []
         self.result: tuple[MissionItem, ...] = ()
 
+    def _progress_text(self) -> str:
+        if self.count is None:
+            return "no MISSION_COUNT received"
+        return f"{len(self._items)} of {self.count} items received"
+
     def start(self, now: float) -> list[Message]:
         """Begin: send MISSION_REQUEST_LIST."""
+        self._set_deadline(now, self.timeouts.deadline_for(0))
         req = self.mav.mission_request_list_encode(
             self.target_system, self.target_component, self.mission_type
         )
@@ -298,6 +318,13 @@ class DownloadTransfer(_Transfer):
                 return []  # a duplicate answer to a resent MISSION_REQUEST_LIST
             self.count = int(msg.count)
             self._progress()
+            if self.count > self.timeouts.max_items:
+                self._finish(MissionTooLongError(self.count, self.timeouts.max_items))
+                return []
+            if self.timeouts.deadline_s is None:  # the count is known (and capped) once
+                self._set_deadline(
+                    self.deadline - self.budget_s, self.timeouts.deadline_for(self.count)
+                )
             if self.count == 0:
                 return self._accept()
             return self._request(0, now)
@@ -339,8 +366,7 @@ def run_transfer(
 
     Raises:
         MavlinkError: the transfer's error (timeout, NACK, protocol error). The time taken
-            is bounded by the timeouts: each wait is at most ``count_s`` or ``item_s``
-            and every step forward or resend is counted.
+            is bounded by the transfer's overall deadline, whatever the vehicle sends.
     """
     for msg in transfer.start(clock()):
         send(msg)

@@ -1,8 +1,9 @@
 """``parallax upload``: upload one UAV's mission from a plan file, read it back, compare.
 
 Exit status: 0 only when the mission read back matches the one built; 1 on a vehicle
-or protocol failure (no heartbeat, NACK, timeout, mismatch), with the reason on stderr;
-2 on a bad plan or argument.
+or protocol failure (no heartbeat, no fix, NACK, timeout, deadline, link closed,
+mismatch), with the reason on stderr in one line; 2 on a bad plan or argument
+(connection URL included).
 """
 
 from __future__ import annotations
@@ -13,10 +14,13 @@ import time
 from pathlib import Path
 
 from links.mavlink.backends import BACKENDS, open_vehicle
-from links.mavlink.errors import MavlinkError
+from links.mavlink.errors import MavlinkError, UrlError
+from links.mavlink.identity import Identity
 from links.mavlink.link import upload_and_verify
-from links.mavlink.protocol import Timeouts
-from planner.plan.mission import ALTITUDE_FRAMES, build_mission
+from links.mavlink.timing import Timeouts
+from links.mavlink.urls import check_bind, parse_url
+from planner.errors import ScenarioError
+from planner.plan.mission import ALTITUDE_FRAMES, Heading, build_mission, target_geodetic
 from planner.plan.read import load_plan
 
 
@@ -30,19 +34,73 @@ def _positive(text: str) -> float:
     return value
 
 
+def _mav_id(text: str) -> int:
+    if not text.isdigit() or not 1 <= int(text) <= 255:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a MAVLink id (1..255)")
+    return int(text)
+
+
+def add_vehicle_options(p: argparse.ArgumentParser) -> None:
+    """The options ``parallax upload`` shares with ``parallax node``: identity, readiness,
+    heading."""
+    p.add_argument(
+        "--source-system",
+        type=_mav_id,
+        metavar="SYSID",
+        help="our MAVLink system id (default: the vehicle's, as a companion computer)",
+    )
+    p.add_argument(
+        "--source-component",
+        type=_mav_id,
+        metavar="COMPID",
+        help="our MAVLink component id (default 191, MAV_COMP_ID_ONBOARD_COMPUTER)",
+    )
+    p.add_argument(
+        "--ready-timeout",
+        dest="ready_timeout_s",
+        type=_positive,
+        metavar="S",
+        help="wait for a 3D fix, a healthy estimator and home, seconds (default 120)",
+    )
+    p.add_argument(
+        "--heading",
+        metavar="H",
+        help="yaw at the slot: hold (default: keep heading), target (face the target), "
+        "or degrees from true north",
+    )
+    p.add_argument(
+        "--boresight",
+        dest="boresight_deg",
+        type=float,
+        metavar="DEG",
+        help="the bearing sensor's boresight, degrees clockwise from the nose (default 0)",
+    )
+
+
 def configure(p: argparse.ArgumentParser) -> None:
     p.description = __doc__
-    p.add_argument("--vehicle", required=True, metavar="URL", help="e.g. udpout:127.0.0.1:14550")
+    p.add_argument(
+        "--vehicle",
+        required=True,
+        metavar="URL",
+        help="e.g. tcp:127.0.0.1:5760, udpin:127.0.0.1:14540, /dev/ttyAMA0,921600",
+    )
     p.add_argument("--plan", required=True, type=Path, metavar="PLAN.json", help="plan JSON")
     p.add_argument("--id", required=True, type=int, metavar="N", help="UAV id in the plan")
     p.add_argument("--backend", choices=BACKENDS, default="pymavlink")
-    p.add_argument("--altitude-frame", choices=tuple(ALTITUDE_FRAMES), default="relative")
+    p.add_argument(
+        "--altitude-frame",
+        choices=(*ALTITUDE_FRAMES, "auto"),
+        default="auto",
+        help="relative (to home), amsl, or auto: amsl for PX4 (it resets home when it "
+        "arms), relative otherwise (default)",
+    )
     p.add_argument(
         "--timeout",
         type=_positive,
         default=10.0,
         metavar="S",
-        help="wait for heartbeat, position and home, seconds each (default 10)",
+        help="wait for the vehicle's heartbeat, seconds (default 10)",
     )
     p.add_argument("--target-system", type=int, metavar="SYSID", help="only this system id")
     p.add_argument(
@@ -54,17 +112,51 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--loiter-radius", type=float, default=0.0, metavar="M")
     p.add_argument("--qgc", type=Path, metavar="FILE", help="also write a QGroundControl .plan")
     p.add_argument("--start", action="store_true", help="arm and start the mission afterwards")
-    g = p.add_argument_group("mission protocol timing (pymavlink backend)")
+    p.add_argument(
+        "--allow-non-loopback",
+        action="store_true",
+        help="let a listening URL bind every interface (udpin:0.0.0.0:…)",
+    )
+    add_vehicle_options(p)
+    g = p.add_argument_group("mission protocol timing")
     g.add_argument("--count-timeout", type=_positive, default=1.5, metavar="S")
     g.add_argument("--item-timeout", type=_positive, default=0.25, metavar="S")
     g.add_argument("--retries", type=int, default=5, metavar="N")
+    g.add_argument(
+        "--deadline",
+        type=_positive,
+        metavar="S",
+        help="overall deadline of each transfer (default (count + items × item timeout) × "
+        "(retries + 1)); both backends",
+    )
     p.set_defaults(func=run)
+
+
+def identity_of(source_system: int | None, source_component: int | None) -> Identity:
+    """The identity the flags ask for (default: the vehicle's companion computer)."""
+    if source_component is None:
+        return Identity(source_system)
+    return Identity(source_system, source_component)
+
+
+def altitude_frame_for(choice: str, autopilot_name: str) -> str:
+    """``auto`` → ``amsl`` for PX4 (home moves when it arms), else ``relative``."""
+    if choice != "auto":
+        return choice
+    return "amsl" if autopilot_name == "px4" else "relative"
 
 
 def run(args: argparse.Namespace) -> int:
     plan = load_plan(args.plan)
     uav = plan.uav(args.id)
-    timeouts = Timeouts(args.count_timeout, args.item_timeout, args.retries)
+    try:
+        check_bind(parse_url(args.vehicle), allow_all_interfaces=args.allow_non_loopback)
+        timeouts = Timeouts(args.count_timeout, args.item_timeout, args.retries, args.deadline)
+    except (UrlError, ValueError) as exc:
+        raise ScenarioError(
+            "--vehicle" if isinstance(exc, UrlError) else "timing", str(exc)
+        ) from None
+    heading = Heading.parse(args.heading or "hold", args.boresight_deg or 0.0)
     takeoff = {"auto": None, "yes": True, "no": False}[args.takeoff]
     t0 = time.monotonic()
     try:
@@ -74,34 +166,44 @@ def run(args: argparse.Namespace) -> int:
             heartbeat_timeout_s=args.timeout,
             timeouts=timeouts,
             target_system=args.target_system,
+            identity=identity_of(args.source_system, args.source_component),
+            allow_all_interfaces=args.allow_non_loopback,
         )
         try:
             info = link.info
             print(
                 f"vehicle: system {info.system_id} component {info.component_id} "
-                f"({info.autopilot.value}) via {args.backend}"
+                f"({info.autopilot.value}) via {args.backend}",
+                flush=True,
             )
-            position = link.position(args.timeout)
-            home = link.home(args.timeout)
+            position, home = link.wait_ready(
+                args.ready_timeout_s or 120.0,
+                lambda line: print(f"UAV {uav.id}: {line}", file=sys.stderr, flush=True),
+            )
             items = build_mission(
                 uav,
                 position,
                 home,
-                altitude_frame=args.altitude_frame,
+                altitude_frame=altitude_frame_for(args.altitude_frame, info.autopilot.value),
                 takeoff=takeoff,
                 loiter_radius_m=args.loiter_radius,
+                heading=heading,
+                target=target_geodetic(plan.target_enu_m, plan.origin),
+                autopilot=info.autopilot,
             )
             if args.qgc is not None:
                 from planner.plan.qgc import write_plan
 
                 write_plan(args.qgc, items, home, autopilot=info.autopilot)
                 print(f"wrote {args.qgc}")
+            t_up = time.monotonic()
             got = upload_and_verify(link, items)
             for item in got:
                 print(f"  {item.describe()}")
             print(
                 f"UAV {uav.id}: {len(got)} items uploaded and read back identical "
-                f"in {time.monotonic() - t0:.2f} s"
+                f"in {time.monotonic() - t0:.2f} s (upload and read-back "
+                f"{time.monotonic() - t_up:.2f} s)"
             )
             if args.start:
                 link.start_mission()

@@ -11,6 +11,8 @@ file; a runner (:mod:`~links.mavlink.mock.endpoint` on a socket,
 
 from __future__ import annotations
 
+import math
+
 from links.mavlink.codec import Message, codec, dialect
 from links.mavlink.items import MissionItem
 from links.mavlink.mock.commands import Commands, Modes
@@ -20,7 +22,9 @@ from links.mavlink.mock.missions import MissionServer, Upload
 from links.mavlink.mock.telemetry import (
     StreamRates,
     autopilot_version,
+    ekf_status,
     global_position,
+    gps_raw,
     heartbeat,
     home_position,
 )
@@ -52,6 +56,7 @@ class MockAutopilot:
         )
         self._outbox: list[tuple[float, Message]] = []
         self._last_tick = now
+        self.heading_deg: float | None = None
 
     # -- state, as tests and runners read it -------------------------------------------------
     @property
@@ -114,6 +119,20 @@ class MockAutopilot:
     def has_fix(self, now: float) -> bool:
         return now - self.t0 >= self.config.position_fix_after_s
 
+    @property
+    def hang_up(self) -> str | None:
+        """``"eof"`` or ``"reset"`` once a fault asks the runner to end the link."""
+        return self.mission_server.hang_up
+
+    def _reported_position(self, now: float) -> Geodetic | None:
+        """Where it says it is: None ((0, 0)) before the fix, or a drift from (0, 0)."""
+        if self.has_fix(now):
+            return self.here
+        if self.config.drift_before_fix:
+            t_s = now - self.t0
+            return Geodetic(1e-5 * t_s, -6e-7 * t_s, -0.3 * t_s)  # ArduPlane's pre-fix walk
+        return None
+
     # -- messages in ---------------------------------------------------------------------
     def handle(self, msg: Message, now: float) -> None:
         """Process one message received from a GCS."""
@@ -148,10 +167,19 @@ class MockAutopilot:
                 custom_mode=m.custom_mode,
             )
         if msg_id == _M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
-            here = self.here if self.has_fix(now) else None
-            return global_position(self.mav, here, self.home.alt_amsl_m, now - self.t0)
+            return global_position(
+                self.mav,
+                self._reported_position(now),
+                self.home.alt_amsl_m,
+                now - self.t0,
+                self.heading_deg,
+            )
+        if msg_id == _M.MAVLINK_MSG_ID_GPS_RAW_INT:
+            return gps_raw(self.mav, self.here if self.has_fix(now) else None, now - self.t0)
+        if msg_id == _M.MAVLINK_MSG_ID_EKF_STATUS_REPORT:
+            return ekf_status(self.mav, self.has_fix(now))
         if msg_id == _M.MAVLINK_MSG_ID_HOME_POSITION:
-            return home_position(self.mav, self.home)
+            return home_position(self.mav, self.home) if self.has_fix(now) else None
         if msg_id == _M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return autopilot_version(self.mav, self.config.sysid)
         return None
@@ -160,8 +188,6 @@ class MockAutopilot:
         """The message ``msg_id`` as streamed: home only once there is a fix."""
         if msg_id == _M.MAVLINK_MSG_ID_MISSION_CURRENT:
             return self.mav.mission_current_encode(self.current)
-        if msg_id == _M.MAVLINK_MSG_ID_HOME_POSITION and not self.has_fix(now):
-            return None
         if msg_id == _M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return None
         return self.message(msg_id, now)
@@ -192,13 +218,26 @@ class MockAutopilot:
         if not 0 <= seq < len(mission):
             return
         item = mission[seq]
+        if item.command > _M.MAV_CMD_NAV_LAST:  # a command, not a place: done at once
+            self._next_item(seq, len(mission), now)
+            return
+        if self.persona.keeps_nav_yaw and math.isfinite(item.param4):
+            self.heading_deg = item.param4 % 360.0
+        for later in mission[seq + 1 :]:  # the commands up to the next place run with it
+            if later.command <= _M.MAV_CMD_NAV_LAST:
+                break
+            if later.command == _M.MAV_CMD_CONDITION_YAW:
+                self.heading_deg = later.param1 % 360.0
         c = self.config
         left = self.flight.towards(
             seq, item, speed_h_mps=c.speed_h_mps, speed_v_mps=c.speed_v_mps, dt_s=dt_s
         )
         if left <= c.acceptance_m and item.command != _M.MAV_CMD_NAV_LOITER_UNLIM:
             self._send_at(self.mav.mission_item_reached_encode(seq), now)
-            if seq + 1 < len(mission):
-                self.mission_server.current = seq + 1
-            else:
-                self.modes.flying = False
+            self._next_item(seq, len(mission), now)
+
+    def _next_item(self, seq: int, count: int, now: float) -> None:
+        if seq + 1 < count:
+            self.mission_server.current = seq + 1
+        else:
+            self.modes.flying = False

@@ -25,6 +25,9 @@ class Persona:
             (None: never).
         idle_cancel_s: cancels an upload after this long without an item, seconds.
         z_quantum_m: altitude resolution of stored items, metres (0: exact).
+        keeps_nav_yaw: keeps (and flies) the yaw, param4, of navigation items; when
+            false they read back 0 and a command without a position reads back in
+            ``MAV_FRAME_GLOBAL``, as ArduPilot does.
     """
 
     autopilot: Autopilot
@@ -34,12 +37,13 @@ class Persona:
     rerequest_s: float | None
     idle_cancel_s: float
     z_quantum_m: float
+    keeps_nav_yaw: bool = True
 
     @classmethod
     def ardupilot(cls) -> Persona:
         """Legacy requests, home at seq 0, plain frames and centimetres on read-back,
-        re-asks after 1 s, cancels after 8 s idle."""
-        return cls(Autopilot.ARDUPILOT, True, True, True, 1.0, 8.0, 0.01)
+        re-asks after 1 s, cancels after 8 s idle, drops the yaw of navigation items."""
+        return cls(Autopilot.ARDUPILOT, True, True, True, 1.0, 8.0, 0.01, keeps_nav_yaw=False)
 
     @classmethod
     def px4(cls) -> Persona:
@@ -57,6 +61,12 @@ class Persona:
         raise ValueError(f"unknown autopilot persona {name!r} (ardupilot or px4)")
 
 
+REQUEST_PATTERNS = ("normal", "repeat", "cycle")
+"""How the mock asks for items: in order, item 0 forever, or 0, 1, 0, 1, …"""
+HANG_UPS = ("eof", "reset")
+"""How the mock ends a TCP link: close it (EOF), or reset it (RST)."""
+
+
 @dataclass(frozen=True, slots=True)
 class Faults:
     """Injected faults of the mission protocol, drawn from a seeded RNG.
@@ -68,7 +78,13 @@ class Faults:
             receives during an upload, or one it sends during a read-back.
         nack: ``MAV_MISSION_RESULT`` sent instead of accepting an upload (None: accept).
         delay_s: delay added to every mission-protocol reply, seconds.
-        no_answer: ignore the mission protocol entirely.
+        no_answer: ignore the mission protocol entirely (silence; heartbeats go on).
+        requests: ``"normal"``; ``"repeat"``: ask for item 0 forever; ``"cycle"``: ask
+            0, 1, 0, 1, … and never finish.
+        readback_count: claim this many items on read-back (answering each request with
+            a made-up item), None: the truth.
+        hang_up: end the link (``"eof"`` or ``"reset"``; TCP and memory links) when a
+            transfer begins (MISSION_COUNT or MISSION_REQUEST_LIST), None: never.
         seed: RNG seed.
     """
 
@@ -77,6 +93,9 @@ class Faults:
     nack: int | None = None
     delay_s: float = 0.0
     no_answer: bool = False
+    requests: str = "normal"
+    readback_count: int | None = None
+    hang_up: str | None = None
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -86,6 +105,12 @@ class Faults:
                 raise ValueError(f"{name} must be in [0, 1), got {p}")
         if self.delay_s < 0:
             raise ValueError(f"delay_s must be >= 0, got {self.delay_s}")
+        if self.requests not in REQUEST_PATTERNS:
+            raise ValueError(f"requests must be one of {REQUEST_PATTERNS}, got {self.requests!r}")
+        if self.hang_up is not None and self.hang_up not in HANG_UPS:
+            raise ValueError(f"hang_up must be one of {HANG_UPS}, got {self.hang_up!r}")
+        if self.readback_count is not None and not 0 <= self.readback_count <= 65535:
+            raise ValueError(f"readback_count must be 0..65535, got {self.readback_count}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,7 +125,10 @@ class MockConfig:
         faults: injected faults.
         heartbeat_s: heartbeat period, seconds.
         position_s: GLOBAL_POSITION_INT period until changed by SET_MESSAGE_INTERVAL.
-        position_fix_after_s: report (0, 0) for this long after start (ArduPilot's EKF).
+        position_fix_after_s: no fix for this long after start: no GPS fix, no home,
+            position (0, 0) (ArduPilot's EKF) or drifting near it (``drift_before_fix``).
+        drift_before_fix: before the fix, report a position drifting away from (0, 0),
+            as ArduPlane does.
         speed_h_mps, speed_v_mps: flight speeds, m/s.
         acceptance_m: distance at which a waypoint counts as reached, metres.
         max_items: more items than this gets ``MAV_MISSION_NO_SPACE``.
@@ -116,6 +144,7 @@ class MockConfig:
     heartbeat_s: float = 1.0
     position_s: float = 0.5
     position_fix_after_s: float = 0.0
+    drift_before_fix: bool = False
     speed_h_mps: float = 12.0
     speed_v_mps: float = 3.0
     acceptance_m: float = 1.0

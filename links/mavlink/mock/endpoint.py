@@ -3,9 +3,12 @@ real socket.
 
 It listens on a pymavlink URL (``udpin:127.0.0.1:14550`` or ``tcpin:127.0.0.1:5760``;
 port 0 picks a free port, see :attr:`MockVehicle.client_url`) — or, like PX4 SITL, sends
-to a GCS that listens (``udpout:127.0.0.1:14540``) — and speaks MAVLink 2 from
-component 1 (``MAV_COMP_ID_AUTOPILOT1``), which is what MAVSDK needs to find it. Over UDP
-it answers the address that last wrote to it; over TCP it accepts one GCS at a time.
+to a GCS that listens (``udpout:127.0.0.1:14540``), or talks on a serial device
+(``/dev/pts/3,57600``: one end of a pseudo-terminal pair in tests) — and speaks
+MAVLink 2 from component 1 (``MAV_COMP_ID_AUTOPILOT1``), which is what MAVSDK needs to
+find it. Over UDP it answers the address that last wrote to it; over TCP it accepts one
+GCS at a time, and ends that GCS's connection when ``Faults.hang_up`` says so (a close:
+EOF; or a reset: RST).
 
 Used in tests as a context manager running in a thread::
 
@@ -19,6 +22,8 @@ and as a process by ``parallax mock-vehicle``, which calls :meth:`MockVehicle.se
 from __future__ import annotations
 
 import contextlib
+import socket
+import struct
 import threading
 import time
 from collections.abc import Callable
@@ -50,9 +55,11 @@ class MockVehicle:
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         url = parse_url(listen) if isinstance(listen, str) else listen
-        if url.scheme not in ("udpin", "tcpin", "udpout"):
+        if url.scheme not in ("udpin", "tcpin", "udpout", "serial"):
             raise UrlError(
-                str(listen), "the mock vehicle listens (udpin:, tcpin:) or sends to a GCS (udpout:)"
+                str(listen),
+                "the mock vehicle listens (udpin:, tcpin:), sends to a GCS (udpout:) or "
+                "talks on a serial device",
             )
         self.listen_url = url
         self.config = config or MockConfig()
@@ -71,14 +78,15 @@ class MockVehicle:
         try:
             self._conn = mavutil.mavlink_connection(
                 self.listen_url.pymavlink(),
+                baud=self.listen_url.baud or 57600,
                 source_system=self.config.sysid,
                 source_component=_M.MAV_COMP_ID_AUTOPILOT1,
             )
-        except OSError as exc:
+        except Exception as exc:  # OSError, or pyserial's SerialException
             raise MavlinkConnectionError(
                 f"mock vehicle cannot listen on {self.listen_url}: {exc}"
             ) from exc
-        if self.listen_url.scheme == "udpout":
+        if self.listen_url.scheme in ("udpout", "serial"):
             self.bound_url = self.listen_url  # we send to the GCS's port, as PX4 SITL does
             return self
         sock = self._conn.listen if self.listen_url.scheme == "tcpin" else self._conn.port
@@ -89,6 +97,8 @@ class MockVehicle:
     def client_url(self) -> str:
         """The pymavlink URL a GCS uses to reach this mock (``udpout:…`` or ``tcp:…``)."""
         u = self.bound_url
+        if u.scheme == "serial":
+            raise UrlError(str(u), "a serial mock's client is at the other end of its line")
         scheme = {"udpin": "udpout", "tcpin": "tcp", "udpout": "udpin"}[u.scheme]
         host = "127.0.0.1" if u.host in ("0.0.0.0", "") else u.host
         return f"{scheme}:{host}:{u.port}"
@@ -148,9 +158,24 @@ class MockVehicle:
                     if msg is None:
                         break
                     self.autopilot.handle(msg, now)
+                if self.autopilot.hang_up is not None:
+                    self._hang_up(conn, self.autopilot.hang_up)
+                    self.autopilot.mission_server.hang_up = None
                 out = self.autopilot.tick(now)
                 self._ticked.notify_all()
             for m in out:
                 with contextlib.suppress(OSError):  # the peer went away
                     conn.mav.send(m)
             conn.select(0.005)
+
+    @staticmethod
+    def _hang_up(conn: Any, how: str) -> None:
+        """End the TCP client's connection: close it (EOF) or reset it (RST)."""
+        client = getattr(conn, "port", None)
+        if not isinstance(client, socket.socket) or getattr(conn, "listen", None) is None:
+            return  # only a TCP server's client can be hung up on
+        if how == "reset":
+            client.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+        client.close()
+        conn.port = None
+        conn.fd = conn.listen.fileno()

@@ -12,15 +12,17 @@ the same order on every run and take no wall-clock time.
 The constructor::
 
     MemoryVehicle(autopilot=None, *, clock=None, timeouts=DEFAULT_TIMEOUTS,
-                  heartbeat_timeout_s=5.0, target_system=None, source_system=255,
-                  source_component=MAV_COMP_ID_MISSIONPLANNER, step_s=0.005)
+                  heartbeat_timeout_s=5.0, target_system=None, identity=COMPANION,
+                  step_s=0.005)
 
 ``autopilot`` is a :class:`~links.mavlink.mock.autopilot.MockAutopilot`, or a
 :class:`~links.mavlink.mock.config.MockConfig` (or None: the default one) for a fresh
 autopilot started at ``clock()``; ``clock`` defaults to a new :class:`ManualClock`.
 Like ``PymavlinkVehicle.connect`` it waits for the autopilot's heartbeat (raising
 ``MavlinkTimeoutError`` after ``heartbeat_timeout_s`` of clock time), so ``info`` holds
-what the heartbeat said. In a test::
+what the heartbeat said, and speaks as ``identity`` (by default the vehicle's companion
+computer). A mock whose fault ends the link (``Faults.hang_up``) makes the next read
+raise ``LinkClosedError``. In a test::
 
     clock = ManualClock()
     vehicle = MemoryVehicle(MockConfig(sysid=2, persona=Persona.ardupilot()), clock=clock)
@@ -42,7 +44,8 @@ from typing import Any, Protocol
 
 from links.mavlink.autopilots import Autopilot
 from links.mavlink.codec import Message, dialect
-from links.mavlink.errors import MavlinkConnectionError
+from links.mavlink.errors import LinkClosedError, MavlinkConnectionError
+from links.mavlink.identity import COMPANION, Identity
 from links.mavlink.link import VehicleInfo
 from links.mavlink.mock.autopilot import MockAutopilot
 from links.mavlink.mock.config import MockConfig
@@ -168,6 +171,10 @@ class MemoryConnection:
             for msg in _parse(self._vehicle_mav, self._to_vehicle.take()):
                 self.frames_to_vehicle += 1
                 self.autopilot.handle(msg, now)
+            if self.autopilot.hang_up is not None:
+                self._closed = True
+                how = "closed" if self.autopilot.hang_up == "eof" else "reset"
+                raise LinkClosedError(f"the vehicle {how} the in-memory link")
             for msg in self.autopilot.tick(now):
                 self._vehicle_mav.send(msg)
             for msg in _parse(self.mav, self._to_gcs.take()):
@@ -226,8 +233,7 @@ class MemoryVehicle(PymavlinkVehicle):
         timeouts: Timeouts = DEFAULT_TIMEOUTS,
         heartbeat_timeout_s: float = 5.0,
         target_system: int | None = None,
-        source_system: int = 255,
-        source_component: int = _M.MAV_COMP_ID_MISSIONPLANNER,
+        identity: Identity = COMPANION,
         step_s: float = 0.005,
     ) -> None:
         self.clock: Clock = clock if clock is not None else ManualClock()
@@ -237,11 +243,15 @@ class MemoryVehicle(PymavlinkVehicle):
         self.connection = MemoryConnection(
             autopilot,
             self.clock,
-            source_system=source_system,
-            source_component=source_component,
+            source_system=identity.system_for(target_system),
+            source_component=identity.component_id,
             step_s=step_s,
         )
         super().__init__(
-            self.connection, VehicleInfo(0, 0, Autopilot.GENERIC), timeouts, self.clock
+            self.connection,
+            VehicleInfo(0, 0, Autopilot.GENERIC),
+            timeouts,
+            self.clock,
+            identity=identity,
         )
         self._identify(target_system, heartbeat_timeout_s, None)

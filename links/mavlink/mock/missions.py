@@ -27,6 +27,10 @@ Send = Callable[[Message, float], None]
 Gcs = tuple[int, int]
 """A ground station: (system id, component id)."""
 
+_NAV_WITH_YAW = frozenset(
+    (_M.MAV_CMD_NAV_WAYPOINT, _M.MAV_CMD_NAV_TAKEOFF, _M.MAV_CMD_NAV_LOITER_UNLIM)
+)
+
 
 @dataclass
 class Upload:
@@ -72,6 +76,7 @@ class MissionServer:
         self.upload: Upload | None = None
         self.last_completed: tuple[Gcs, int, int] | None = None
         self.uploads_completed = 0
+        self.hang_up: str | None = None
         self.stats = {"requests_lost": 0, "items_lost": 0, "rerequests": 0}
 
     # -- the mission ----------------------------------------------------------------------
@@ -111,6 +116,12 @@ class MissionServer:
         z = item.z
         if p.z_quantum_m > 0:
             z = round(z / p.z_quantum_m) * p.z_quantum_m
+        param4 = item.param4
+        if not p.keeps_nav_yaw:
+            if item.command in _NAV_WITH_YAW:
+                param4 = 0.0
+            elif item.command > _M.MAV_CMD_NAV_LAST:
+                frame = _M.MAV_FRAME_GLOBAL
         return replace(
             item,
             frame=frame,
@@ -119,7 +130,7 @@ class MissionServer:
             param1=_float32(item.param1),
             param2=_float32(item.param2),
             param3=_float32(item.param3),
-            param4=_float32(item.param4),
+            param4=_float32(param4),
         )
 
     # -- sending --------------------------------------------------------------------------
@@ -155,6 +166,9 @@ class MissionServer:
             return
         kind = msg.get_type()
         mission_type = getattr(msg, "mission_type", _M.MAV_MISSION_TYPE_MISSION)
+        if self.faults.hang_up is not None and kind in ("MISSION_COUNT", "MISSION_REQUEST_LIST"):
+            self.hang_up = self.faults.hang_up  # the runner ends the link
+            return
         if kind == "MISSION_COUNT":
             self._on_count(int(msg.count), gcs, mission_type, now)
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
@@ -214,6 +228,9 @@ class MissionServer:
         item = MissionItem.from_message(msg)
         if self.persona.home_at_seq0 and seq == 0:
             item = self.home_item()  # ArduPilot overwrites item 0 with home
+        if self.faults.requests != "normal":
+            self._misbehave(up, item, now)
+            return
         up.received.append(self._store(item))
         up.expected += 1
         if up.expected < up.count:
@@ -226,14 +243,24 @@ class MissionServer:
         self.uploads_completed += 1
         self._ack(gcs, _M.MAV_MISSION_ACCEPTED, up.mission_type, now)
 
+    def _misbehave(self, up: Upload, item: MissionItem, now: float) -> None:
+        """Ask for the wrong item: item 0 again (``repeat``), or the other of 0 and 1
+        (``cycle``); never finish."""
+        if self.faults.requests == "cycle" and up.count > 1:
+            up.expected = 1 - up.expected if up.expected in (0, 1) else 0
+        else:
+            up.expected = 0
+        up.received = [self._store(item)]
+        self._request(up, now)
+
     def _on_request_list(self, gcs: Gcs, mission_type: int, now: float) -> None:
         if mission_type != _M.MAV_MISSION_TYPE_MISSION:
             self._reply(self.mav.mission_count_encode(gcs[0], gcs[1], 0, mission_type), now)
             return
         if self.persona.home_at_seq0 and self.mission:
             self.mission[0] = self.home_item()  # read back reports the current home
-        count = self.mav.mission_count_encode(gcs[0], gcs[1], len(self.mission), mission_type)
-        self._reply(count, now)
+        n = len(self.mission) if self.faults.readback_count is None else self.faults.readback_count
+        self._reply(self.mav.mission_count_encode(gcs[0], gcs[1], n, mission_type), now)
 
     def _on_request(
         self, seq: int, gcs: Gcs, mission_type: int, now: float, *, legacy: bool
@@ -242,12 +269,17 @@ class MissionServer:
             return
         if self._lost("requests_lost", self.faults.lose_requests):
             return
-        if not 0 <= seq < len(self.mission):
+        claimed = self.faults.readback_count
+        if claimed is not None and len(self.mission) <= seq < claimed:
+            item = replace(self.home_item(), seq=seq)  # made up: the count was a lie
+        elif not 0 <= seq < len(self.mission):
             self._ack(gcs, _M.MAV_MISSION_INVALID_SEQUENCE, mission_type, now)
             return
+        else:
+            item = self.mission[seq]
         if self._lost("items_lost", self.faults.lose_items):
             return
-        item = replace(self.mission[seq], current=int(seq == self.current))
+        item = replace(item, current=int(seq == self.current))
         encode = item.to_legacy_message if legacy else item.to_message
         self._reply(encode(self.mav, gcs[0], gcs[1]), now)
 

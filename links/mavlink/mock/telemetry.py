@@ -37,13 +37,18 @@ def heartbeat(
 
 
 def global_position(
-    mav: Any, here: Geodetic | None, home_alt_amsl_m: float, time_boot_s: float
+    mav: Any,
+    here: Geodetic | None,
+    home_alt_amsl_m: float,
+    time_boot_s: float,
+    heading_deg: float | None = None,
 ) -> Message:
     """GLOBAL_POSITION_INT at ``here``; all zeros (ArduPilot before its EKF origin is
-    set) when ``here`` is None."""
+    set) when ``here`` is None; ``hdg`` the heading in centidegrees (unknown: 65535)."""
     ms = int(time_boot_s * 1000) & 0xFFFFFFFF
     if here is None:
         return mav.global_position_int_encode(ms, 0, 0, 0, 0, 0, 0, 0, _NO_HEADING_CDEG)
+    hdg = _NO_HEADING_CDEG if heading_deg is None else round(heading_deg % 360.0 * 100) % 36000
     return mav.global_position_int_encode(
         ms,
         deg_to_e7(here.lat_deg),
@@ -53,7 +58,53 @@ def global_position(
         0,
         0,
         0,
-        _NO_HEADING_CDEG,
+        hdg,
+    )
+
+
+def gps_raw(mav: Any, here: Geodetic | None, time_boot_s: float) -> Message:
+    """GPS_RAW_INT: a 3D fix at ``here``, or no fix (all zeros) when ``here`` is None."""
+    us = int(time_boot_s * 1e6)
+    if here is None:
+        return mav.gps_raw_int_encode(us, _M.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, 65535, 65535, 0, 0, 0)
+    return mav.gps_raw_int_encode(
+        us,
+        _M.GPS_FIX_TYPE_3D_FIX,
+        deg_to_e7(here.lat_deg),
+        deg_to_e7(here.lon_deg),
+        round(here.alt_amsl_m * 1000),
+        120,
+        150,
+        0,
+        65535,
+        12,
+    )
+
+
+EKF_HEALTHY = (
+    _M.EKF_ATTITUDE
+    | _M.EKF_VELOCITY_HORIZ
+    | _M.EKF_VELOCITY_VERT
+    | _M.EKF_POS_HORIZ_REL
+    | _M.EKF_POS_HORIZ_ABS
+    | _M.EKF_POS_VERT_ABS
+    | _M.EKF_PRED_POS_HORIZ_REL
+    | _M.EKF_PRED_POS_HORIZ_ABS
+)
+"""ArduPilot's EKF flags once it uses GPS (0x33f, as measured on 4.7 SITL)."""
+EKF_NO_GPS = (
+    _M.EKF_ATTITUDE
+    | _M.EKF_VELOCITY_HORIZ
+    | _M.EKF_VELOCITY_VERT
+    | (_M.EKF_POS_VERT_ABS | _M.EKF_CONST_POS_MODE)
+)
+"""Its flags before (0xa7: attitude, velocities, constant-position mode)."""
+
+
+def ekf_status(mav: Any, healthy: bool) -> Message:
+    """ArduPilot's EKF_STATUS_REPORT, with GPS in use or not."""
+    return mav.ekf_status_report_encode(
+        EKF_HEALTHY if healthy else EKF_NO_GPS, 0.1, 0.1, 0.1, 0.1, 0.0
     )
 
 
@@ -96,9 +147,12 @@ class StreamRates:
         self.periods_s: dict[int, float] = {
             _M.MAVLINK_MSG_ID_HEARTBEAT: config.heartbeat_s,
             _M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: config.position_s,
+            _M.MAVLINK_MSG_ID_GPS_RAW_INT: config.position_s,
             _M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
             _M.MAVLINK_MSG_ID_HOME_POSITION: 5.0,
         }
+        if config.persona.autopilot is Autopilot.ARDUPILOT:
+            self.periods_s[_M.MAVLINK_MSG_ID_EKF_STATUS_REPORT] = 1.0
         self._next_s: dict[int, float] = dict.fromkeys(self.periods_s, now)
 
     def set_interval(self, msg_id: int, interval_us: float, now: float) -> None:
