@@ -25,6 +25,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+import threading
 import time
 from collections.abc import Coroutine, Sequence
 from dataclasses import replace
@@ -37,6 +38,7 @@ from links.mavlink.errors import (
     CommandError,
     MavlinkConnectionError,
     MavlinkTimeoutError,
+    MissionTooLongError,
     NoPositionError,
 )
 from links.mavlink.identity import COMPANION, Identity
@@ -51,6 +53,7 @@ _M = dialect
 _POLL_S = 0.1
 _FEED = ("MISSION_ACK", "GPS_RAW_INT", "EKF_STATUS_REPORT", "HOME_POSITION", "GLOBAL_POSITION_INT")
 _ASK_AGAIN_S = 2.0
+_CANCEL_WAIT_S = 5.0
 
 
 def _to_sdk(item: MissionItem) -> Any:
@@ -254,56 +257,70 @@ class MavsdkVehicle:
 
     # -- missions -------------------------------------------------------------------------
     def _bounded(self, call: Any, cancel: Any, operation: str, budget_s: float) -> Any:
-        """Run MAVSDK's transfer ``call()`` within ``budget_s``; on expiry cancel it."""
+        """Run MAVSDK's blocking transfer ``call()`` within ``budget_s``; when the
+        deadline passes, ``cancel()`` it (MAVSDK then returns TRANSFER_CANCELLED at once)
+        and fail, whatever MAVSDK would still be waiting for.
+
+        The call runs in its own thread; the plugins' ``…_async`` forms are not used (the
+        download's callback of mavsdk 4.1 frees memory it does not own: a crash).
+        """
         from mavsdk.plugins.mission_raw import MissionRawError
 
         self._feed.drain()
-        t0 = time.monotonic()
+        outcome: dict[str, Any] = {}
 
-        async def go() -> Any:
+        def work() -> None:
             try:
-                return await asyncio.wait_for(call(), budget_s)
-            except TimeoutError:
-                with contextlib.suppress(MissionRawError, TimeoutError):
-                    await asyncio.wait_for(cancel(), 2.0)
-                raise
+                outcome["value"] = call()
+            except MissionRawError as exc:
+                outcome["error"] = exc
 
-        try:
-            return self._run(go())
-        except TimeoutError:
+        t0 = time.monotonic()
+        worker = threading.Thread(target=work, name=f"mavsdk-{operation}", daemon=True)
+        worker.start()
+        worker.join(budget_s)
+        if worker.is_alive():
+            with contextlib.suppress(MissionRawError):
+                cancel()
+            worker.join(_CANCEL_WAIT_S)
             raise MavlinkTimeoutError(
                 f"the mission {operation} to end", budget_s, "its deadline passed (MAVSDK)"
-            ) from None
-        except MissionRawError as exc:
+            )
+        if "error" in outcome:
             raise mission_error(
-                exc, operation, time.monotonic() - t0, self._feed.last_nack()
-            ) from exc
+                outcome["error"], operation, time.monotonic() - t0, self._feed.last_nack()
+            )
+        return outcome["value"]
 
     def upload_mission(self, items: Sequence[MissionItem]) -> None:
-        """Upload through ``mission_raw.upload_mission`` (ArduPilot: home placeholder)."""
+        """Upload through ``mission_raw`` (ArduPilot: home placeholder)."""
         wire_items = list(to_wire(items, self.info.autopilot))
         if wire_items and not any(it.current for it in wire_items):
             # MAVSDK refuses a mission without exactly one current item (CURRENT_INVALID)
             wire_items[0] = replace(wire_items[0], current=1)
         wire = [_to_sdk(it) for it in wire_items]
+        plugin = self._mission._plugin
         self._bounded(
-            lambda: self._mission.upload_mission(wire),
-            self._mission.cancel_mission_upload,
+            lambda: plugin.upload_mission(wire),
+            plugin.cancel_mission_upload,
             "upload",
             self.timeouts.deadline_for(len(wire)),
         )
 
     def download_mission(self, max_items: int | None = None) -> tuple[MissionItem, ...]:
-        """Read back through ``mission_raw.download_mission`` (ArduPilot's home dropped),
-        within the deadline of a ``max_items`` mission (None: ``timeouts.max_items``)."""
+        """Read back through ``mission_raw`` (ArduPilot's home dropped), within the
+        deadline of a ``max_items`` mission (None: ``timeouts.max_items``)."""
         most = self.timeouts.max_items if max_items is None else max_items
         most += int(self.info.autopilot.home_at_seq0)
+        plugin = self._mission._plugin
         raw = self._bounded(
-            self._mission.download_mission,
-            self._mission.cancel_mission_download,
+            plugin.download_mission,
+            plugin.cancel_mission_download,
             "download",
             self.timeouts.deadline_for(most),
         )
+        if len(raw) > most:
+            raise MissionTooLongError(len(raw), most)
         return from_wire([MissionItem.from_fields(it) for it in raw], self.info.autopilot)
 
     def start_mission(self, timeout_s: float = 5.0) -> None:

@@ -18,6 +18,7 @@ import contextlib
 import json
 import logging
 import threading
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -116,11 +117,19 @@ class DirectFeed:
             got, self._got = self._got, []
         return got
 
-    def last_nack(self) -> int | None:
-        """The last failing ``MISSION_ACK`` code received since the last drain, or None."""
-        codes = [int(m.type) for m in self.drain() if m.get_type() == "MISSION_ACK"]
-        failing = [c for c in codes if c != _M.MAV_MISSION_ACCEPTED]
-        return failing[-1] if failing else None
+    def last_nack(self, wait_s: float = 0.5) -> int | None:
+        """The last failing ``MISSION_ACK`` code received since the last drain, waiting up
+        to ``wait_s`` for it (MAVSDK may report the failure before it passes the message
+        on), or None."""
+        end = time.monotonic() + wait_s
+        while True:
+            codes = [int(m.type) for m in self.drain() if m.get_type() == "MISSION_ACK"]
+            failing = [c for c in codes if c != _M.MAV_MISSION_ACCEPTED]
+            if failing:
+                return failing[-1]
+            if time.monotonic() >= end:
+                return None
+            time.sleep(0.01)
 
     def command(self, target_component: int, command: int, *params: float) -> None:
         """Send a COMMAND_LONG to the vehicle (not waiting for its ACK)."""

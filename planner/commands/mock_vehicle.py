@@ -1,20 +1,24 @@
-"""``parallax mock-vehicle``: a mock MAVLink 2 vehicle on a UDP or TCP socket.
+"""``parallax mock-vehicle``: a mock MAVLink 2 vehicle on a UDP or TCP socket or a
+serial device.
 
-Speaks heartbeat (component 1), GLOBAL_POSITION_INT, HOME_POSITION, commands and the
-full mission protocol, as ArduPilot or PX4 would, with injectable faults. Prints one
-line ``listening on URL (connect with CLIENT_URL)`` once bound (port 0 picks a free
-port), then serves until SIGINT or SIGTERM.
+Speaks heartbeat (component 1), GLOBAL_POSITION_INT, GPS_RAW_INT, EKF_STATUS_REPORT
+(ArduPilot), HOME_POSITION, commands and the full mission protocol, as ArduPilot or PX4
+would, with injectable faults (lost messages, NACKs, delays, silence, misbehaving
+requests, a lying read-back count, a link that ends). Prints one line
+``listening on URL (connect with CLIENT_URL)`` once bound (port 0 picks a free port),
+then serves until SIGINT or SIGTERM. Exit status: 0 when stopped, 2 on a bad argument.
 """
 
 from __future__ import annotations
 
 import argparse
 import signal
+import sys
 import threading
 
 from links.mavlink.codec import enum_value
 from links.mavlink.errors import MavlinkError
-from links.mavlink.mock.config import Faults, MockConfig, Persona
+from links.mavlink.mock.config import HANG_UPS, REQUEST_PATTERNS, Faults, MockConfig, Persona
 from links.mavlink.mock.endpoint import MockVehicle
 
 
@@ -54,7 +58,8 @@ def configure(p: argparse.ArgumentParser) -> None:
         "--listen",
         required=True,
         metavar="URL",
-        help="udpin:HOST:PORT or tcpin:HOST:PORT (or udpout:HOST:PORT to send to a listening GCS)",
+        help="udpin:HOST:PORT or tcpin:HOST:PORT (or udpout:HOST:PORT to send to a listening "
+        "GCS, or a serial device /dev/ttyX[,BAUD])",
     )
     p.add_argument("--sysid", type=int, default=1, metavar="N")
     p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="px4")
@@ -64,6 +69,24 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--nack", type=_nack, metavar="RESULT", help="e.g. MAV_MISSION_NO_SPACE")
     p.add_argument("--delay", type=float, default=0.0, metavar="S")
     p.add_argument("--no-answer", action="store_true", help="ignore the mission protocol")
+    p.add_argument(
+        "--requests",
+        choices=REQUEST_PATTERNS,
+        default="normal",
+        help="ask for items in order, item 0 forever (repeat), or 0,1,0,1 (cycle)",
+    )
+    p.add_argument("--readback-count", type=int, metavar="N", help="claim N items on read-back")
+    p.add_argument(
+        "--hang-up", choices=HANG_UPS, help="end a TCP link (EOF or reset) when a transfer begins"
+    )
+    p.add_argument(
+        "--fix-after", type=float, default=0.0, metavar="S", help="no GPS fix for S seconds"
+    )
+    p.add_argument(
+        "--drift-before-fix",
+        action="store_true",
+        help="before the fix, report a position drifting near (0, 0), as ArduPlane does",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--speed", type=float, default=12.0, metavar="M/S", help="horizontal speed")
     p.set_defaults(func=run)
@@ -84,13 +107,18 @@ def run(args: argparse.Namespace) -> int:
                 nack=args.nack,
                 delay_s=args.delay,
                 no_answer=args.no_answer,
+                requests=args.requests,
+                readback_count=args.readback_count,
+                hang_up=args.hang_up,
                 seed=args.seed,
             ),
             speed_h_mps=args.speed,
+            position_fix_after_s=args.fix_after,
+            drift_before_fix=args.drift_before_fix,
         )
         mock = MockVehicle(args.listen, config).open()
     except (ValueError, MavlinkError) as exc:
-        print(f"parallax mock-vehicle: error: {exc}", flush=True)
+        print(f"parallax mock-vehicle: error: {exc}", file=sys.stderr, flush=True)
         return 2
     stop = threading.Event()
 
@@ -98,9 +126,10 @@ def run(args: argparse.Namespace) -> int:
         stop.set()
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    client = mock.bound_url if mock.bound_url.scheme == "serial" else mock.client_url
     print(
         f"mock vehicle sysid {args.sysid} ({args.autopilot}) listening on {mock.bound_url} "
-        f"(connect with {mock.client_url})",
+        f"(connect with {client})",
         flush=True,
     )
     try:
