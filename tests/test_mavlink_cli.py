@@ -150,7 +150,7 @@ def test_mock_vehicle_rejects_bad_arguments() -> None:
         timeout=30,
         check=False,
     )
-    assert r.returncode == 2 and "listens" in r.stdout
+    assert r.returncode == 2 and "listens" in r.stderr  # the error goes to stderr
 
 
 @pytest.mark.parametrize("command", ["check", "plan"])

@@ -357,8 +357,9 @@ def _mock(uid: int, scenario: Scenario, **faults: object) -> MockConfig:
 
 def test_every_node_uploads_its_own_slot_to_its_vehicle_and_verifies_it(tmp_path):
     """In process, with in-memory vehicles (real MAVLink frames): each mock ends up holding
-    the three-item mission of its own slot of the committed plan, in the relative frame;
-    one vehicle that loses 30 % of its requests is retried until it verifies too."""
+    the three-item mission of its own slot of the committed plan, in the relative frame
+    for ArduPilot and AMSL for PX4 (``altitude_frame = "auto"``: PX4 resets home when it
+    arms); one vehicle that loses 30 % of its requests is retried until it verifies too."""
     scenario = load_scenario(SCENARIOS / "altitude-exp1.toml")
     vehicles = {uid: _mock(uid, scenario) for uid in scenario.uav_ids}
     lossy = scenario.uav_ids[2]
@@ -378,8 +379,12 @@ def test_every_node_uploads_its_own_slot_to_its_vehicle_and_verifies_it(tmp_path
         ], uid
         hold = items[-1]
         assert hold.x == deg_to_e7(slot["lat_deg"]) and hold.y == deg_to_e7(slot["lon_deg"])
-        # relative to home; ArduPilot keeps altitudes in centimetres
-        assert hold.z == pytest.approx(slot["alt_m"] - scenario.origin.alt_m, abs=0.01)
+        if form.vehicles[uid].autopilot.persona.home_at_seq0:  # ArduPilot: relative, in cm
+            assert hold.frame == MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT
+            assert hold.z == pytest.approx(slot["alt_m"] - scenario.origin.alt_m, abs=0.01)
+        else:
+            assert hold.frame == MAV.MAV_FRAME_GLOBAL_INT
+            assert hold.z == pytest.approx(slot["alt_m"], abs=1e-3)
         assert form.status(uid).verified is True
     assert form.vehicles[lossy].autopilot.stats["requests_lost"] > 0
     assert form.exit_codes == dict.fromkeys(form.ids, EXIT_OK)

@@ -124,6 +124,18 @@ class MissionCheck:
     items: tuple[MissionItem, ...]
 
 
+def mission_check(
+    expected: Sequence[MissionItem],
+    got: Sequence[MissionItem],
+    tolerance: Tolerance = DEFAULT_TOLERANCE,
+) -> MissionCheck:
+    """Whether the items read back (``got``) are ``expected`` (both as the autopilot
+    stores them), by meaning."""
+    want = [it.with_seq(i) for i, it in enumerate(expected)]
+    diffs = compare_missions(want, list(got), tolerance)
+    return MissionCheck(not diffs, tuple(diffs), tuple(got))
+
+
 def check_mission(
     link: VehicleLink,
     expected: Sequence[MissionItem],
@@ -142,9 +154,8 @@ def check_mission(
     try:
         got = link.download_mission(max_items=len(want) + _CHECK_MARGIN_ITEMS)
     except MissionTooLongError as exc:
-        return MissionCheck(False, (f"item count {len(want)} != {exc.count}",), ())
-    diffs = compare_missions(want, list(got), tolerance)
-    return MissionCheck(not diffs, tuple(diffs), got)
+        return MissionCheck(False, (f"the vehicle holds {exc.count} items",), ())
+    return mission_check(want, got, tolerance)
 
 
 _CHECK_MARGIN_ITEMS = 16

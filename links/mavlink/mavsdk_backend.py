@@ -51,7 +51,14 @@ from links.mavlink.urls import LinkUrl, check_bind, parse_url
 
 _M = dialect
 _POLL_S = 0.1
-_FEED = ("MISSION_ACK", "GPS_RAW_INT", "EKF_STATUS_REPORT", "HOME_POSITION", "GLOBAL_POSITION_INT")
+_FEED = (
+    "MISSION_ACK",
+    "GPS_RAW_INT",
+    "EKF_STATUS_REPORT",
+    "ESTIMATOR_STATUS",
+    "HOME_POSITION",
+    "GLOBAL_POSITION_INT",
+)
 _ASK_AGAIN_S = 2.0
 _CANCEL_WAIT_S = 5.0
 

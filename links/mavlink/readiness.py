@@ -10,7 +10,8 @@ I/O) and accepts a ``GLOBAL_POSITION_INT`` only when
 2. no estimator report says otherwise: ArduPilot's ``EKF_STATUS_REPORT`` must have
    ``EKF_POS_HORIZ_ABS`` and ``EKF_POS_VERT_ABS`` without ``EKF_CONST_POS_MODE`` or
    ``EKF_UNINITIALIZED``; PX4's ``ESTIMATOR_STATUS`` ``ESTIMATOR_POS_HORIZ_ABS`` without
-   ``ESTIMATOR_CONST_POS_MODE``;
+   ``ESTIMATOR_GPS_GLITCH`` (PX4 1.17 SIH reports 0x3ff, its constant-position bit
+   included, once it flies on GPS: that bit is not read);
 3. a valid ``HOME_POSITION`` has been received;
 4. the position itself is finite, in range, not (0, 0), and agrees with home:
    ``|alt_amsl − relative_alt − home_amsl| ≤ HOME_AGREEMENT_M``.
@@ -34,7 +35,7 @@ HOME_AGREEMENT_M = 2.0
 _EKF_NEEDED = _M.EKF_POS_HORIZ_ABS | _M.EKF_POS_VERT_ABS
 _EKF_BAD = _M.EKF_CONST_POS_MODE | _M.EKF_UNINITIALIZED
 _ESTIMATOR_NEEDED = _M.ESTIMATOR_POS_HORIZ_ABS
-_ESTIMATOR_BAD = _M.ESTIMATOR_CONST_POS_MODE
+_ESTIMATOR_BAD = _M.ESTIMATOR_GPS_GLITCH
 
 
 def ekf_healthy(flags: int) -> bool:
@@ -44,8 +45,7 @@ def ekf_healthy(flags: int) -> bool:
 
 
 def estimator_healthy(flags: int) -> bool:
-    """PX4's ``ESTIMATOR_STATUS.flags``: absolute horizontal position, no constant-
-    position mode."""
+    """PX4's ``ESTIMATOR_STATUS.flags``: absolute horizontal position, no GPS glitch."""
     return flags & _ESTIMATOR_NEEDED == _ESTIMATOR_NEEDED and not flags & _ESTIMATOR_BAD
 
 

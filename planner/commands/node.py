@@ -1,25 +1,33 @@
-"""``parallax node``: run one UAV's planner node (see docs/node.md).
+"""``parallax node``: run one UAV's planner node (see docs/node.md, docs/deploy.md).
 
     parallax node --scenario FILE --id N [--listen EP] [--connect EP ...] [--vehicle URL]
     parallax node --config NODE.toml
 
-Exit status: 0 when the node committed a plan (and, with a vehicle, uploaded and verified
-its mission) and was then stopped by SIGINT/SIGTERM; 1 when it failed; 2 on bad input.
+As a service (systemd ``Type=notify``, sample unit in sitl_configs/systemd/): it
+notifies readiness once its mesh is open, its phase as STATUS, pings the watchdog
+(``WatchdogSec=``) and logs for journald when stderr is the journal (``--log-format``).
+
+Exit status:
+  0  the node committed a plan (and, with a vehicle, uploaded and verified its mission)
+     and was then stopped by SIGINT/SIGTERM
+  1  runtime failure: no vehicle or no fix in time, peers missing, left out of the
+     formation, upload refused or not verified (the reason is logged as an ERROR line)
+  2  bad input: scenario, node configuration, option or vehicle URL (one line naming it)
+  3  reserved: a node restarted after the commit that cannot rejoin its formation
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
-import logging
 import os
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from planner.config.reader import Table, parse_toml, read_text
 from planner.errors import ScenarioError
 from planner.runtime.node import Node, NodeOptions
+from planner.runtime.node.logs import LOG_FORMATS, configure_logging
 from planner.scenario import Scenario, load_scenario
 
 if TYPE_CHECKING:
@@ -30,6 +38,8 @@ KEY_ENV = "PARALLAX_MISSION_KEY"
 
 
 def configure(p: argparse.ArgumentParser) -> None:
+    from planner.commands.upload import add_vehicle_options
+
     p.description = __doc__
     p.add_argument("--config", type=Path, metavar="NODE.toml", help="node configuration file")
     p.add_argument("--scenario", type=Path, metavar="FILE", help="scenario TOML")
@@ -46,9 +56,18 @@ def configure(p: argparse.ArgumentParser) -> None:
         metavar="EP",
         help="Zenoh endpoint of another member; repeatable",
     )
-    p.add_argument("--vehicle", metavar="URL", help="MAVLink URL of the autopilot")
+    p.add_argument(
+        "--vehicle",
+        metavar="URL",
+        help="MAVLink URL of the autopilot (tcp:…, udpin:…, /dev/ttyAMA0,921600, udpin://…)",
+    )
     p.add_argument("--backend", choices=("pymavlink", "mavsdk"))
-    p.add_argument("--altitude-frame", choices=("relative", "amsl"))
+    p.add_argument(
+        "--altitude-frame",
+        choices=("relative", "amsl", "auto"),
+        help="mission altitudes: relative to home, amsl, or auto (default: amsl for PX4)",
+    )
+    add_vehicle_options(p)
     p.add_argument(
         "--position",
         dest="position_source",
@@ -77,8 +96,19 @@ def configure(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--max-rounds", type=int, metavar="N")
     p.add_argument("--zenoh-config", dest="zenoh_config_file", type=Path, metavar="JSON5")
-    p.add_argument("--allow-non-loopback", action="store_true", default=None)
+    p.add_argument(
+        "--allow-non-loopback",
+        action="store_true",
+        default=None,
+        help="accept non-loopback mesh endpoints and a vehicle URL on every interface",
+    )
     p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    p.add_argument(
+        "--log-format",
+        choices=LOG_FORMATS,
+        help="text (timestamps), journal (no timestamps, syslog priorities), json (one "
+        "object a line); auto (default): journal under journald, else text",
+    )
     p.set_defaults(func=run)
 
 
@@ -103,6 +133,12 @@ _CONFIG_KEYS = {
     "max_rounds": "int",
     "zenoh_config_file": "str",
     "allow_non_loopback": "bool",
+    "ready_timeout_s": "float",
+    "source_system": "int",
+    "source_component": "int",
+    "heading": "str",
+    "boresight_deg": "float",
+    "log_format": "str",
 }
 
 
@@ -168,16 +204,41 @@ def options_from_args(args: argparse.Namespace) -> tuple[Path, NodeOptions]:
         raise ScenarioError("round_period_s", f"must be ≥ 0, got {merged['round_period_s']}")
     if "link_loss" in merged and not 0.0 <= merged["link_loss"] < 1.0:
         raise ScenarioError("link_loss", f"must be in [0, 1), got {merged['link_loss']}")
+    check_vehicle_options(merged)
     return scenario_path, NodeOptions(node_id=node_id, key=key, **merged)
+
+
+def check_vehicle_options(merged: dict[str, Any]) -> None:
+    """The vehicle's options, checked before anything is opened (bad input: status 2)."""
+    from links.mavlink.errors import UrlError
+    from links.mavlink.urls import check_bind, parse_url
+    from planner.plan.mission import Heading
+
+    if merged.get("vehicle") is not None:
+        try:
+            url = parse_url(merged["vehicle"])
+            check_bind(url, allow_all_interfaces=bool(merged.get("allow_non_loopback")))
+            if merged.get("backend") == "mavsdk":
+                url.mavsdk()
+        except UrlError as exc:
+            raise ScenarioError("vehicle", str(exc)) from None
+    if "ready_timeout_s" in merged and not merged["ready_timeout_s"] > 0:
+        raise ScenarioError("ready_timeout_s", f"must be > 0, got {merged['ready_timeout_s']}")
+    for key in ("source_system", "source_component"):
+        if key in merged and not 1 <= merged[key] <= 255:
+            raise ScenarioError(key, f"must be a MAVLink id 1..255, got {merged[key]}")
+    frame = merged.get("altitude_frame", "auto")
+    if frame not in ("relative", "amsl", "auto"):
+        raise ScenarioError("altitude_frame", f"{frame!r} is not relative, amsl or auto")
+    fmt = merged.get("log_format", "auto")
+    if fmt not in LOG_FORMATS:
+        raise ScenarioError("log_format", f"{fmt!r} is not one of {', '.join(LOG_FORMATS)}")
+    Heading.parse(merged.get("heading", "hold"), merged.get("boresight_deg", 0.0))
 
 
 def run(args: argparse.Namespace) -> int:
     scenario_path, options = options_from_args(args)
-    logging.basicConfig(
-        level=getattr(logging, args.log_level),
-        format=f"%(asctime)s uav{options.node_id} %(levelname)s %(message)s",
-        stream=sys.stderr,
-    )
+    configure_logging(options.node_id, args.log_level, options.log_format)
     scenario = load_scenario(scenario_path)
     node = make_node(scenario, options)
     return asyncio.run(node.run())
@@ -199,10 +260,16 @@ def make_node(scenario: Scenario, options: NodeOptions) -> Node:
     vehicle_factory = None
     if options.vehicle is not None:
         from links.mavlink.backends import open_vehicle
+        from planner.commands.upload import identity_of
 
         def vehicle_factory() -> VehicleLink:
+            assert options.vehicle is not None
             return open_vehicle(
-                options.vehicle, options.backend, heartbeat_timeout_s=options.join_timeout_s
+                options.vehicle,
+                options.backend,
+                heartbeat_timeout_s=options.join_timeout_s,
+                identity=identity_of(options.source_system, options.source_component),
+                allow_all_interfaces=options.allow_non_loopback,
             )
 
     return Node(scenario, options, bus_factory=bus_factory, vehicle_factory=vehicle_factory)

@@ -20,7 +20,13 @@ from links.mavlink.link import upload_and_verify
 from links.mavlink.timing import Timeouts
 from links.mavlink.urls import check_bind, parse_url
 from planner.errors import ScenarioError
-from planner.plan.mission import ALTITUDE_FRAMES, Heading, build_mission, target_geodetic
+from planner.plan.mission import (
+    ALTITUDE_FRAMES,
+    Heading,
+    build_mission,
+    resolve_altitude_frame,
+    target_geodetic,
+)
 from planner.plan.read import load_plan
 
 
@@ -139,13 +145,6 @@ def identity_of(source_system: int | None, source_component: int | None) -> Iden
     return Identity(source_system, source_component)
 
 
-def altitude_frame_for(choice: str, autopilot_name: str) -> str:
-    """``auto`` → ``amsl`` for PX4 (home moves when it arms), else ``relative``."""
-    if choice != "auto":
-        return choice
-    return "amsl" if autopilot_name == "px4" else "relative"
-
-
 def run(args: argparse.Namespace) -> int:
     plan = load_plan(args.plan)
     uav = plan.uav(args.id)
@@ -184,7 +183,7 @@ def run(args: argparse.Namespace) -> int:
                 uav,
                 position,
                 home,
-                altitude_frame=altitude_frame_for(args.altitude_frame, info.autopilot.value),
+                altitude_frame=resolve_altitude_frame(args.altitude_frame, info.autopilot),
                 takeoff=takeoff,
                 loiter_radius_m=args.loiter_radius,
                 heading=heading,

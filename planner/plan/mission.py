@@ -137,6 +137,15 @@ def target_geodetic(
 # ---------------------------------------------------------------------------------------
 
 
+def resolve_altitude_frame(choice: str, autopilot: Autopilot) -> str:
+    """``"auto"`` → ``"amsl"`` for PX4 (it resets home when it arms, so a relative
+    mission would fly high by the difference), ``"relative"`` otherwise; any other
+    choice as it is."""
+    if choice != "auto":
+        return choice
+    return "amsl" if autopilot is Autopilot.PX4 else "relative"
+
+
 def mav_frame(altitude_frame: str) -> int:
     """``"relative"`` → MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, ``"amsl"`` → MAV_FRAME_GLOBAL_INT."""
     try:

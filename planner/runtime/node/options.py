@@ -18,7 +18,8 @@ class NodeOptions:
         connect: Zenoh endpoints of other members to connect to.
         vehicle: MAVLink URL of the autopilot, or None (simulation: no upload).
         backend: ``pymavlink`` or ``mavsdk``.
-        altitude_frame: ``relative`` (to home) or ``amsl``.
+        altitude_frame: ``relative`` (to home), ``amsl``, or ``auto`` (AMSL for PX4,
+            which resets home when it arms; relative otherwise).
         position_source: ``scenario`` (plan from the scenario's positions, as
             ``parallax plan`` does) or ``vehicle`` (from the vehicle's reported position).
         key: pre-shared mission key, or None.
@@ -32,7 +33,15 @@ class NodeOptions:
         status_period_s: period of the status messages.
         max_rounds: round limit per epoch (default: the scenario's).
         zenoh_config_file: a JSON5 Zenoh configuration for the field (endpoints unchecked).
-        allow_non_loopback: accept non-loopback endpoints.
+        allow_non_loopback: accept non-loopback endpoints (and a vehicle URL that listens
+            on every interface).
+        ready_timeout_s: how long to wait for the vehicle's 3D fix, healthy estimator
+            and home (a cold start), seconds.
+        source_system, source_component: our MAVLink ids (None: the vehicle's system id,
+            component 191, as a companion computer).
+        heading: the yaw at the slot: ``hold``, ``target`` or degrees from true north.
+        boresight_deg: the bearing sensor's boresight, degrees clockwise from the nose.
+        log_format: ``auto``, ``text``, ``journal`` or ``json`` (see ``node/logs.py``).
     """
 
     node_id: int
@@ -40,7 +49,7 @@ class NodeOptions:
     connect: tuple[str, ...] = ()
     vehicle: str | None = None
     backend: str = "pymavlink"
-    altitude_frame: str = "relative"
+    altitude_frame: str = "auto"
     position_source: str = "scenario"
     key: bytes | None = field(default=None, repr=False)
     state_dir: Path = Path("parallax-state")
@@ -55,6 +64,12 @@ class NodeOptions:
     max_rounds: int | None = None
     zenoh_config_file: Path | None = None
     allow_non_loopback: bool = False
+    ready_timeout_s: float = 120.0
+    source_system: int | None = None
+    source_component: int | None = None
+    heading: str = "hold"
+    boresight_deg: float = 0.0
+    log_format: str = "auto"
 
     @property
     def overrides(self) -> Overrides:

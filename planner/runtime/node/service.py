@@ -1,10 +1,12 @@
 """The node as an asyncio service: its life, its task group, signals, and closing.
 
 One task group holds the planner's life (vehicle, join, epochs, store, upload), the
-status publisher and the signal watcher; the node then keeps reporting until it is
-stopped (SIGINT, SIGTERM or :meth:`Node.request_stop`). The transports come from
-factories, so the same node runs over Zenoh and MAVLink in the field, and in one
-process over the memory mesh in tests.
+status publisher, the signal watcher and the systemd watchdog; the node then keeps
+reporting until it is stopped (SIGINT, SIGTERM or :meth:`Node.request_stop`). The
+transports come from factories, so the same node runs over Zenoh and MAVLink in the
+field, and in one process over the memory mesh in tests. Under systemd
+(:mod:`.systemd`) it notifies ``READY=1`` once its mesh is open (its endpoints logged),
+its phase as ``STATUS=``, and ``STOPPING=1`` when it stops.
 """
 
 from __future__ import annotations
@@ -26,10 +28,12 @@ from planner.assemble import Epoch, build_epoch, build_schedule
 from planner.errors import PlannerError, ScenarioError
 from planner.plan.document import Commit, Plan, build_plan, plan_digest, store_plan
 from planner.runtime.node.epoch import EpochRunner, Outcome
+from planner.runtime.node.logs import listening_endpoints
 from planner.runtime.node.membership import Membership, join
 from planner.runtime.node.mesh import ScheduleLinks, mesh_config
 from planner.runtime.node.options import NodeOptions
 from planner.runtime.node.status import NodeStatus, StatusPublisher
+from planner.runtime.node.systemd import Notifier
 from planner.runtime.node.vehicle import VehicleAdapter, start_positions
 from planner.scenario import Scenario
 
@@ -37,6 +41,10 @@ log = logging.getLogger("parallax.node")
 
 EXIT_OK = 0
 EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+"""Bad input (scenario, configuration, option): set by the command line."""
+EXIT_CANNOT_REJOIN = 3
+"""Reserved for a node restarted after the commit that cannot rejoin its formation."""
 
 
 class Node:
@@ -49,6 +57,8 @@ class Node:
         vehicle_factory: opens the vehicle link; None plans without a vehicle.
         clock: the running event loop's clock (its timers bound every wait).
         signals: stop on SIGINT and SIGTERM (off for nodes sharing a process).
+        notifier: the systemd notifier (default: from ``$NOTIFY_SOCKET``, a no-op
+            without it).
     """
 
     def __init__(
@@ -60,6 +70,7 @@ class Node:
         vehicle_factory: Callable[[], Any] | None = None,
         clock: Callable[[], float] = time.monotonic,
         signals: bool = True,
+        notifier: Notifier | None = None,
     ) -> None:
         if options.node_id not in scenario.uav_ids:
             raise ScenarioError("--id", f"UAV {options.node_id} is not in the scenario")
@@ -81,6 +92,8 @@ class Node:
         self._stop = asyncio.Event()
         self._publisher = StatusPublisher(self.status, options.status_period_s)
         self._start_enu: list[float] | None = None
+        self.notifier = notifier if notifier is not None else Notifier()
+        self._notified_phase = ""
 
     # -- public --------------------------------------------------------------------
 
@@ -97,6 +110,7 @@ class Node:
         try:
             async with asyncio.TaskGroup() as tg:
                 tg.create_task(self._watch_signals())
+                tg.create_task(self.notifier.watchdog(self._stop))
                 main = tg.create_task(self._life())
                 tg.create_task(self._publisher.run(self._refresh_status, self._info, self._stop))
                 await main
@@ -104,7 +118,9 @@ class Node:
                     await self._stop.wait()  # keep reporting status until told to stop
                 self._stop.set()
         finally:
+            self.notifier.stopping(f"stopping ({self.status.phase})")
             await self._close()
+            self.notifier.close()
         ok = self.status.error is None and self.status.committed
         if self.vehicle_expected:
             ok = ok and bool(self.status.verified)
@@ -166,6 +182,8 @@ class Node:
         config = mesh_config(self.scenario, self.options, links)
         self.bus = bus = await asyncio.to_thread(self._bus_factory, config)
         bus.set_info(self._info())
+        self._log_endpoints()
+        self.notifier.ready(f"joining: waiting for {len(config.members) - 1} members")
         self.runner = EpochRunner(
             bus,
             self.options,
@@ -238,6 +256,26 @@ class Node:
 
     # -- reporting -------------------------------------------------------------------
 
+    def _log_endpoints(self) -> None:
+        """Where the node listens and whom it connects to (and, in a process of its own,
+        the TCP ports it really listens on, port 0 resolved)."""
+        o = self.options
+        bound = listening_endpoints() if self._signals else []
+        log.info(
+            "UAV %d: mesh listening on %s%s, connecting to %s",
+            self.me,
+            ", ".join(o.listen) or "(Zenoh configuration file)",
+            f" (bound {', '.join(bound)})" if bound else "",
+            ", ".join(o.connect) or "nobody (the others connect here)",
+        )
+
+    def _notify_phase(self) -> None:
+        st = self.status
+        if st.phase != self._notified_phase:
+            self._notified_phase = st.phase
+            text = st.phase if st.error is None else f"{st.phase}: {st.error}"
+            self.notifier.status(text)
+
     def _info(self) -> dict[str, Any]:
         """What the node answers on its info queryable (the ground station asks for it)."""
         return {
@@ -254,6 +292,7 @@ class Node:
 
     def _refresh_status(self) -> Bus | None:
         """Bring the traffic counters and the global cost up to date; the open bus."""
+        self._notify_phase()
         bus = self.bus
         if bus is None or bus.closed:
             return None

@@ -1,7 +1,9 @@
-"""The node's vehicle: connecting, where it is, uploading its mission; and where the
-others are, when the plan starts from the vehicles' own positions.
+"""The node's vehicle: connecting, waiting until its position is fit to use, uploading
+its mission, checking the mission it holds; and where the others are, when the plan
+starts from the vehicles' own positions.
 
-Every MAVLink call blocks, with its own timeout, and runs in a worker thread.
+Every MAVLink call blocks, with its own timeout or deadline, and runs in a worker
+thread.
 """
 
 from __future__ import annotations
@@ -13,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from links.mavlink.errors import MavlinkError, MissionTooLongError
+from links.mavlink.link import MissionCheck, mission_check
 from links.mesh.bus import Bus
 from links.mesh.errors import MeshError
 from planner.errors import PlannerError
@@ -27,6 +31,8 @@ INFO_TIMEOUT_S = 1.0
 """How long one info query for a peer's start position waits."""
 INFO_RETRY_S = 0.1
 """Pause between two such queries."""
+CHECK_MARGIN_ITEMS = 16
+"""How many items more than the plan's mission a check still reads back."""
 
 
 class VehicleAdapter:
@@ -34,7 +40,7 @@ class VehicleAdapter:
 
     Attributes:
         link: the open link, or None before :meth:`connect`.
-        info: what the node tells about its vehicle (autopilot, system id, home, position).
+        info: what the node tells about its vehicle (autopilot, ids, home, position).
         home: the vehicle's home, as read at connection.
     """
 
@@ -47,12 +53,38 @@ class VehicleAdapter:
         self.info: dict[str, Any] | None = None
         self.home: Any = None
 
+    def _progress(self, line: str) -> None:
+        log.info("UAV %d: vehicle: %s", self.me, line)
+
+    async def _ready(self) -> tuple[Any, Any]:
+        """(position, home) once the vehicle's position is fit to use."""
+        try:
+            return await asyncio.to_thread(
+                self.link.wait_ready, self.options.ready_timeout_s, self._progress
+            )
+        except MavlinkError as exc:
+            raise PlannerError(f"vehicle not ready: {exc}") from exc
+
     async def connect(self) -> np.ndarray:
-        """Open the link, read position and home; return the position in ENU (m)."""
-        self.link = await asyncio.to_thread(self._factory)
-        timeout = self.options.join_timeout_s
-        position = await asyncio.to_thread(self.link.position, timeout)
-        self.home = home = await asyncio.to_thread(self.link.home, timeout)
+        """Open the link, wait for a fix and home; return the position in ENU (m)."""
+        try:
+            self.link = await asyncio.to_thread(self._factory)
+        except MavlinkError as exc:
+            raise PlannerError(f"vehicle {self.options.vehicle}: {exc}") from exc
+        ids = self.link.info
+        source = getattr(self.link, "source", None)
+        log.info(
+            "UAV %d: vehicle %s: system %d component %d (%s) via %s%s",
+            self.me,
+            self.options.vehicle,
+            ids.system_id,
+            ids.component_id,
+            ids.autopilot.value,
+            self.options.backend,
+            f", we speak as system {source[0]} component {source[1]}" if source else "",
+        )
+        position, home = await self._ready()
+        self.home = home
         from planner.core.frames import geodetic_to_enu
 
         enu = geodetic_to_enu(
@@ -60,8 +92,8 @@ class VehicleAdapter:
         )
         log.info("UAV %d: vehicle at ENU %s m", self.me, np.round(enu, 1).tolist())
         self.info = {
-            "autopilot": self.link.info.autopilot.value,
-            "system_id": self.link.info.system_id,
+            "autopilot": ids.autopilot.value,
+            "system_id": ids.system_id,
             "home": {
                 "lat_deg": home.lat_deg,
                 "lon_deg": home.lon_deg,
@@ -76,6 +108,18 @@ class VehicleAdapter:
         }
         return np.asarray(enu, float)
 
+    def mission_options(self, plan: Plan) -> dict[str, Any]:
+        """How this node builds missions from ``plan`` (frame, heading, target, autopilot)."""
+        from planner.plan.mission import Heading, resolve_altitude_frame, target_geodetic
+
+        autopilot = self.link.info.autopilot
+        return {
+            "altitude_frame": resolve_altitude_frame(self.options.altitude_frame, autopilot),
+            "heading": Heading.parse(self.options.heading, self.options.boresight_deg),
+            "target": target_geodetic(plan.target_enu_m, plan.origin),
+            "autopilot": autopilot,
+        }
+
     async def upload(self, plan: Plan) -> int:
         """Build this UAV's mission from the plan, upload it, read it back; return the
         number of items verified.
@@ -87,13 +131,41 @@ class VehicleAdapter:
         from planner.plan.mission import build_mission
 
         uav = plan.uav(self.me)
-        position = await asyncio.to_thread(self.link.position, self.options.join_timeout_s)
-        items = build_mission(uav, position, self.home, altitude_frame=self.options.altitude_frame)
+        position, home = await self._ready()
+        self.home = home
+        items = build_mission(uav, position, home, **self.mission_options(plan))
         try:
             got = await asyncio.to_thread(upload_and_verify, self.link, items)
         except Exception as exc:
             raise PlannerError(f"mission upload failed: {exc}") from exc
         return len(got)
+
+    async def check_mission(self, plan: Plan) -> MissionCheck:
+        """Read the vehicle's mission back (uploading nothing) and compare it with what
+        ``plan`` prescribes for this UAV: the same mission, climbing where the one on
+        the vehicle climbs (the vehicle's position when it was uploaded). A restarted
+        node calls it to leave a mission being flown alone when it matches.
+
+        Raises:
+            PlannerError: the read-back failed (timeout, link closed, no home).
+        """
+        from links.mavlink.autopilots import as_stored
+        from planner.plan.mission import MissionBuildError, expected_mission
+
+        uav = plan.uav(self.me)
+        options = self.mission_options(plan)
+        try:
+            home = await asyncio.to_thread(self.link.home, self.options.ready_timeout_s)
+            got = await asyncio.to_thread(self.link.download_mission, 4 + CHECK_MARGIN_ITEMS)
+        except MissionTooLongError as exc:
+            return MissionCheck(False, (f"the vehicle holds {exc.count} items",), ())
+        except MavlinkError as exc:
+            raise PlannerError(f"reading the vehicle's mission failed: {exc}") from exc
+        try:
+            want = expected_mission(uav, got, home, **options)
+        except MissionBuildError as exc:
+            return MissionCheck(False, (str(exc),), tuple(got))
+        return mission_check(as_stored(want, options["autopilot"]), got)
 
     async def close(self) -> None:
         if self.link is not None:
