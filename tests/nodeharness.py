@@ -25,7 +25,8 @@ SCENARIOS = ROOT / "sitl_configs" / "scenarios"
 
 
 class NodeFormation:
-    """One ``parallax node`` process per UAV of a scenario (no vehicles), plus an observer."""
+    """One ``parallax node`` process per UAV of a scenario, plus an observer (vehicles, if
+    any, through ``extra_for(uid)``: that UAV's own flags)."""
 
     def __init__(
         self,
@@ -34,12 +35,14 @@ class NodeFormation:
         *,
         extra: Iterable[str] = (),
         key_hex: str | None = None,
+        extra_for: Callable[[int], Iterable[str]] | None = None,
     ) -> None:
         self.scenario_path = scenario_path
         self.scenario: Scenario = load_scenario(scenario_path)
         self.workdir = workdir
         self.state_dir = workdir / "state"
         self.extra = list(extra)
+        self.extra_for = extra_for  # per UAV (its --vehicle, say)
         self.key_hex = key_hex
         self.key = bytes.fromhex(key_hex) if key_hex else None
         self.procs: dict[int, ChildProcess] = {}
@@ -78,6 +81,7 @@ class NodeFormation:
                     "5",
                     *key_args,
                     *self.extra,
+                    *(self.extra_for(uid) if self.extra_for else ()),
                 ]
                 if uid != self.seed_id:
                     cmd += ["--connect", self.seed_ep]

@@ -35,8 +35,21 @@ def test_a_full_upload_over_a_serial_line(capsys, plan_file, backend, persona, s
         mock = MockVehicle(f"{line.a},115200", MockConfig(persona=Persona.named(persona)))
         with mock:
             url = spelling.format(device=line.b)
-            rc = main(["upload", "--vehicle", url, "--plan", str(plan_file()), "--id", "2",
-                       "--backend", backend, "--timeout", "10"])  # fmt: skip
+            rc = main(
+                [
+                    "upload",
+                    "--vehicle",
+                    url,
+                    "--plan",
+                    str(plan_file()),
+                    "--id",
+                    "2",
+                    "--backend",
+                    backend,
+                    "--timeout",
+                    "10",
+                ]
+            )
             out = capsys.readouterr()
             assert rc == 0, out.err
             assert "3 items uploaded and read back identical" in out.out
@@ -66,11 +79,24 @@ def test_items_read_back_over_serial_are_what_was_sent() -> None:
     from links.mavlink.link import upload_and_verify
 
     items = [
-        MissionItem(0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_TAKEOFF, x=473977420,
-                    y=85455940, z=30.0),
-        MissionItem(1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_LOITER_UNLIM,
-                    x=473987420, y=85465940, z=30.0, param3=40.0),
-    ]  # fmt: skip
+        MissionItem(
+            0,
+            M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            M.MAV_CMD_NAV_TAKEOFF,
+            x=473977420,
+            y=85455940,
+            z=30.0,
+        ),
+        MissionItem(
+            1,
+            M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            M.MAV_CMD_NAV_LOITER_UNLIM,
+            x=473987420,
+            y=85465940,
+            z=30.0,
+            param3=40.0,
+        ),
+    ]
     with (
         PtyPair() as line,
         MockVehicle(f"{line.a},57600", MockConfig(persona=Persona.ardupilot())) as mock,

@@ -173,8 +173,12 @@ def test_listening_endpoints_of_this_process() -> None:
 
 def test_help_documents_the_exit_codes() -> None:
     out = subprocess.run([*PARALLAX, "node", "--help"], capture_output=True, text=True, check=True)
-    for code, words in [("0", "committed a plan"), ("1", "runtime failure"), ("2", "bad input"),
-                        ("3", "cannot rejoin")]:  # fmt: skip
+    for code, words in [
+        ("0", "committed a plan"),
+        ("1", "runtime failure"),
+        ("2", "bad input"),
+        ("3", "cannot rejoin"),
+    ]:
         assert re.search(rf"^\s+{code}\s+.*{words}", out.stdout, re.MULTILINE), (code, out.stdout)
 
 

@@ -65,9 +65,13 @@ def test_a_restarted_node_finds_the_flying_mission_matches_the_plan(
     assert check.items[0].command == M.MAV_CMD_NAV_TAKEOFF
     assert v.autopilot.mission_server.uploads_completed == 1  # the check uploaded nothing
     moved_m = pymap3d.geodetic2aer(
-        v.autopilot.lat_deg, v.autopilot.lon_deg, v.autopilot.alt_m,
-        check.items[0].lat_deg, check.items[0].lon_deg, v.autopilot.alt_m,
-    )[2]  # fmt: skip
+        v.autopilot.lat_deg,
+        v.autopilot.lon_deg,
+        v.autopilot.alt_m,
+        check.items[0].lat_deg,
+        check.items[0].lon_deg,
+        v.autopilot.alt_m,
+    )[2]
     assert moved_m > 50.0  # a mission rebuilt from where it is now would differ
 
 
@@ -96,12 +100,16 @@ def test_an_empty_or_long_mission_differs(plan_file, plan_uav) -> None:
 def test_the_heading_faces_the_target_on_both_autopilots(plan_file, plan_uav) -> None:
     plan = plan_with_target(plan_file, plan_uav)
     slot = plan.uav(1)
-    tgt = pymap3d.enu2geodetic(*plan.target_enu_m, plan.origin.lat_deg, plan.origin.lon_deg,
-                               plan.origin.alt_m)  # fmt: skip
+    tgt = pymap3d.enu2geodetic(
+        *plan.target_enu_m, plan.origin.lat_deg, plan.origin.lon_deg, plan.origin.alt_m
+    )
     az = pymap3d.geodetic2aer(*tgt, slot.lat_deg, slot.lon_deg, slot.alt_m)[0] % 360.0
     for persona in ("ardupilot", "px4"):
-        a, v = adapter(MockConfig(persona=Persona.named(persona), speed_h_mps=50.0),
-                       heading="target", boresight_deg=90.0)  # fmt: skip
+        a, v = adapter(
+            MockConfig(persona=Persona.named(persona), speed_h_mps=50.0),
+            heading="target",
+            boresight_deg=90.0,
+        )
         asyncio.run(a.upload(plan))
         v.start_mission()
         for _ in range(300):  # until it holds at the slot (the loiter)
@@ -115,8 +123,9 @@ def test_the_heading_faces_the_target_on_both_autopilots(plan_file, plan_uav) ->
 
 
 def test_the_cold_start_wait_reports_progress_and_is_bounded(caplog) -> None:
-    config = MockConfig(persona=Persona.ardupilot(), position_fix_after_s=40.0,
-                        drift_before_fix=True)  # fmt: skip
+    config = MockConfig(
+        persona=Persona.ardupilot(), position_fix_after_s=40.0, drift_before_fix=True
+    )
     with caplog.at_level(logging.INFO, logger="parallax.node"):
         a, v = adapter(config, ready_timeout_s=60.0)
     assert 40.0 <= v.clock() < 42.0  # it waited for the fix, in virtual time

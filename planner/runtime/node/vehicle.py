@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from links.mavlink.errors import MavlinkError, MissionTooLongError
+from links.mavlink.items import Tolerance
 from links.mavlink.link import MissionCheck, mission_check
 from links.mesh.bus import Bus
 from links.mesh.errors import MeshError
@@ -33,6 +34,10 @@ INFO_RETRY_S = 0.1
 """Pause between two such queries."""
 CHECK_MARGIN_ITEMS = 16
 """How many items more than the plan's mission a check still reads back."""
+CHECK_TOLERANCE = Tolerance(z_m=1.0)
+"""A check's tolerance: altitudes within 1 m (an autopilot re-sets home when it arms:
+ArduCopter 4.7 SITL moved it by 3 cm, which shifts every relative altitude read back),
+positions and parameters as at the upload's verification."""
 
 
 class VehicleAdapter:
@@ -143,8 +148,9 @@ class VehicleAdapter:
     async def check_mission(self, plan: Plan) -> MissionCheck:
         """Read the vehicle's mission back (uploading nothing) and compare it with what
         ``plan`` prescribes for this UAV: the same mission, climbing where the one on
-        the vehicle climbs (the vehicle's position when it was uploaded). A restarted
-        node calls it to leave a mission being flown alone when it matches.
+        the vehicle climbs (the vehicle's position when it was uploaded), within
+        :data:`CHECK_TOLERANCE`. A restarted node calls it to leave a mission being
+        flown alone when it matches.
 
         Raises:
             PlannerError: the read-back failed (timeout, link closed, no home).
@@ -165,7 +171,7 @@ class VehicleAdapter:
             want = expected_mission(uav, got, home, **options)
         except MissionBuildError as exc:
             return MissionCheck(False, (str(exc),), tuple(got))
-        return mission_check(as_stored(want, options["autopilot"]), got)
+        return mission_check(as_stored(want, options["autopilot"]), got, CHECK_TOLERANCE)
 
     async def close(self) -> None:
         if self.link is not None:
