@@ -1,9 +1,9 @@
 """Real ArduPilot 4.7 SITL (``../shared/sitl/ardupilot`` or ``$PARALLAX_SITL_DIR``).
 
 ``sitl_configs/ardupilot/launch.sh copter 6 5`` as a user runs it (instances from 20
-on) starts six copters; on them: every parameter name of the files is read back;
-``upload_formation.sh`` uploads the formation to each; six ``parallax node``s with
-``--position vehicle`` commit one plan, upload and verify (read back independently);
+on) starts six copters; on them: every parameter name of the files is read back; six
+``parallax node``s with ``--position vehicle`` commit one plan, upload and verify, from a
+cold start (read back independently); ``upload_formation.sh`` uploads to each;
 both backends upload; a copter flies its mission at speed-up 5 until it holds its slot;
 a restarted node's check finds the flying mission matches; killing one instance ends
 the launcher with status 1. A plane loiters around its slot. Figures are printed (run
@@ -101,33 +101,6 @@ def test_every_parameter_of_the_files_is_known_and_set(copters) -> None:
     assert client.sysid == 3
 
 
-def test_upload_formation_script_puts_a_mission_on_each_copter(copters, tmp_path) -> None:
-    plan = tmp_path / "check.json"
-    subprocess.run(
-        [*PARALLAX, "check", str(SCENARIOS / "altitude-exp1.toml"), "--json", str(plan)],
-        check=True,
-        capture_output=True,
-        timeout=120,
-    )
-    t0 = time.monotonic()
-    r = subprocess.run(
-        [str(ROOT / "sitl_configs" / "upload_formation.sh"), str(plan), "ardupilot"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-        env={
-            **os.environ,
-            "PARALLAX_SITL_FIRST_INSTANCE": str(FIRST_ARDUPILOT),
-            "PARALLAX": str(Path(sys.executable).parent / "parallax"),
-        },
-    )
-    print(f"\nupload_formation.sh, 6 cold copters: {time.monotonic() - t0:.1f} s")
-    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-    assert r.stdout.count("items uploaded and read back identical") == 6
-    assert r.stdout.rstrip().endswith("0 failure(s)")
-
-
 def test_six_nodes_commit_upload_and_verify_from_the_vehicles_positions(copters, tmp_path) -> None:
     """Six ``parallax node`` processes, one per copter, plan from where the copters are."""
     path = SCENARIOS / "altitude-exp1.toml"
@@ -142,7 +115,7 @@ def test_six_nodes_commit_upload_and_verify_from_the_vehicles_positions(copters,
         assert ok, form.logs()
         assert form.all_phase(("verified",)), form.logs()
         plans = {uid: form.plan(uid) for uid in form.scenario.uav_ids}
-    print(f"\n6 nodes on 6 copters: all verified {took:.1f} s after start")
+    print(f"\n6 nodes on 6 cold copters: all verified {took:.1f} s after start")
     assert len({json.dumps(p["uavs"]) for p in plans.values()}) == 1  # one plan
     for uid, plan in plans.items():
         slot = next(u for u in plan["uavs"] if u["id"] == uid)
@@ -164,6 +137,33 @@ def test_six_nodes_commit_upload_and_verify_from_the_vehicles_positions(copters,
         assert err_m < 0.02, (uid, err_m)  # a quantum of 1e-7 degree
         assert canonical_frame(hold.frame) == M.MAV_FRAME_GLOBAL_RELATIVE_ALT
         assert hold.z == pytest.approx(slot["alt_m"] - 488.0, abs=0.2)  # home 488.0x m
+
+
+def test_upload_formation_script_puts_a_mission_on_each_copter(copters, tmp_path) -> None:
+    plan = tmp_path / "check.json"
+    subprocess.run(
+        [*PARALLAX, "check", str(SCENARIOS / "altitude-exp1.toml"), "--json", str(plan)],
+        check=True,
+        capture_output=True,
+        timeout=120,
+    )
+    t0 = time.monotonic()
+    r = subprocess.run(
+        [str(ROOT / "sitl_configs" / "upload_formation.sh"), str(plan), "ardupilot"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+        env={
+            **os.environ,
+            "PARALLAX_SITL_FIRST_INSTANCE": str(FIRST_ARDUPILOT),
+            "PARALLAX": str(Path(sys.executable).parent / "parallax"),
+        },
+    )
+    print(f"\nupload_formation.sh, 6 warm copters: {time.monotonic() - t0:.1f} s")
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert r.stdout.count("items uploaded and read back identical") == 6
+    assert r.stdout.rstrip().endswith("0 failure(s)")
 
 
 def test_both_backends_upload_warm_and_an_independent_client_reads_it(
