@@ -37,9 +37,24 @@ if TYPE_CHECKING:
 KEY_ENV = "PARALLAX_MISSION_KEY"
 
 
-def configure(p: argparse.ArgumentParser) -> None:
+def _add_vehicle_arguments(p: argparse.ArgumentParser) -> None:
     from planner.commands.upload import add_vehicle_options
 
+    p.add_argument(
+        "--vehicle",
+        metavar="URL",
+        help="MAVLink URL of the autopilot (tcp:…, udpin:…, /dev/ttyAMA0,921600, udpin://…)",
+    )
+    p.add_argument("--backend", choices=("pymavlink", "mavsdk"))
+    p.add_argument(
+        "--altitude-frame",
+        choices=("relative", "amsl", "auto"),
+        help="mission altitudes: relative to home, amsl, or auto (default: amsl for PX4)",
+    )
+    add_vehicle_options(p)
+
+
+def configure(p: argparse.ArgumentParser) -> None:
     p.description = __doc__
     p.add_argument("--config", type=Path, metavar="NODE.toml", help="node configuration file")
     p.add_argument("--scenario", type=Path, metavar="FILE", help="scenario TOML")
@@ -56,18 +71,7 @@ def configure(p: argparse.ArgumentParser) -> None:
         metavar="EP",
         help="Zenoh endpoint of another member; repeatable",
     )
-    p.add_argument(
-        "--vehicle",
-        metavar="URL",
-        help="MAVLink URL of the autopilot (tcp:…, udpin:…, /dev/ttyAMA0,921600, udpin://…)",
-    )
-    p.add_argument("--backend", choices=("pymavlink", "mavsdk"))
-    p.add_argument(
-        "--altitude-frame",
-        choices=("relative", "amsl", "auto"),
-        help="mission altitudes: relative to home, amsl, or auto (default: amsl for PX4)",
-    )
-    add_vehicle_options(p)
+    _add_vehicle_arguments(p)
     p.add_argument(
         "--position",
         dest="position_source",

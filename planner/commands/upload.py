@@ -16,10 +16,11 @@ from pathlib import Path
 from links.mavlink.backends import BACKENDS, open_vehicle
 from links.mavlink.errors import MavlinkError, UrlError
 from links.mavlink.identity import Identity
-from links.mavlink.link import upload_and_verify
+from links.mavlink.link import VehicleLink, upload_and_verify
 from links.mavlink.timing import Timeouts
 from links.mavlink.urls import check_bind, parse_url
 from planner.errors import ScenarioError
+from planner.plan.document import Plan, PlanUav
 from planner.plan.mission import (
     ALTITUDE_FRAMES,
     Heading,
@@ -151,12 +152,11 @@ def run(args: argparse.Namespace) -> int:
     try:
         check_bind(parse_url(args.vehicle), allow_all_interfaces=args.allow_non_loopback)
         timeouts = Timeouts(args.count_timeout, args.item_timeout, args.retries, args.deadline)
-    except (UrlError, ValueError) as exc:
-        raise ScenarioError(
-            "--vehicle" if isinstance(exc, UrlError) else "timing", str(exc)
-        ) from None
+    except UrlError as exc:
+        raise ScenarioError("--vehicle", str(exc)) from None
+    except ValueError as exc:
+        raise ScenarioError("timing", str(exc)) from None
     heading = Heading.parse(args.heading or "hold", args.boresight_deg or 0.0)
-    takeoff = {"auto": None, "yes": True, "no": False}[args.takeoff]
     t0 = time.monotonic()
     try:
         link = open_vehicle(
@@ -169,47 +169,58 @@ def run(args: argparse.Namespace) -> int:
             allow_all_interfaces=args.allow_non_loopback,
         )
         try:
-            info = link.info
-            print(
-                f"vehicle: system {info.system_id} component {info.component_id} "
-                f"({info.autopilot.value}) via {args.backend}",
-                flush=True,
-            )
-            position, home = link.wait_ready(
-                args.ready_timeout_s or 120.0,
-                lambda line: print(f"UAV {uav.id}: {line}", file=sys.stderr, flush=True),
-            )
-            items = build_mission(
-                uav,
-                position,
-                home,
-                altitude_frame=resolve_altitude_frame(args.altitude_frame, info.autopilot),
-                takeoff=takeoff,
-                loiter_radius_m=args.loiter_radius,
-                heading=heading,
-                target=target_geodetic(plan.target_enu_m, plan.origin),
-                autopilot=info.autopilot,
-            )
-            if args.qgc is not None:
-                from planner.plan.qgc import write_plan
-
-                write_plan(args.qgc, items, home, autopilot=info.autopilot)
-                print(f"wrote {args.qgc}")
-            t_up = time.monotonic()
-            got = upload_and_verify(link, items)
-            for item in got:
-                print(f"  {item.describe()}")
-            print(
-                f"UAV {uav.id}: {len(got)} items uploaded and read back identical "
-                f"in {time.monotonic() - t0:.2f} s (upload and read-back "
-                f"{time.monotonic() - t_up:.2f} s)"
-            )
-            if args.start:
-                link.start_mission()
-                print(f"UAV {uav.id}: mission started")
+            _upload(link, args, plan, uav, heading, t0)
         finally:
             link.close()
     except MavlinkError as exc:
         print(f"parallax upload: error: UAV {uav.id} at {args.vehicle}: {exc}", file=sys.stderr)
         return 1
     return 0
+
+
+def _upload(
+    link: VehicleLink,
+    args: argparse.Namespace,
+    plan: Plan,
+    uav: PlanUav,
+    heading: Heading,
+    t0: float,
+) -> None:
+    """Wait for the fix, build, (export,) upload and verify, (start)."""
+    info = link.info
+    print(
+        f"vehicle: system {info.system_id} component {info.component_id} "
+        f"({info.autopilot.value}) via {args.backend}",
+        flush=True,
+    )
+    position, home = link.wait_ready(
+        args.ready_timeout_s or 120.0,
+        lambda line: print(f"UAV {uav.id}: {line}", file=sys.stderr, flush=True),
+    )
+    items = build_mission(
+        uav,
+        position,
+        home,
+        altitude_frame=resolve_altitude_frame(args.altitude_frame, info.autopilot),
+        takeoff={"auto": None, "yes": True, "no": False}[args.takeoff],
+        loiter_radius_m=args.loiter_radius,
+        heading=heading,
+        target=target_geodetic(plan.target_enu_m, plan.origin),
+        autopilot=info.autopilot,
+    )
+    if args.qgc is not None:
+        from planner.plan.qgc import write_plan
+
+        write_plan(args.qgc, items, home, autopilot=info.autopilot)
+        print(f"wrote {args.qgc}")
+    t_up = time.monotonic()
+    got = upload_and_verify(link, items)
+    for item in got:
+        print(f"  {item.describe()}")
+    print(
+        f"UAV {uav.id}: {len(got)} items uploaded and read back identical "
+        f"in {time.monotonic() - t0:.2f} s (upload and read-back {time.monotonic() - t_up:.2f} s)"
+    )
+    if args.start:
+        link.start_mission()
+        print(f"UAV {uav.id}: mission started")

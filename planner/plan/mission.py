@@ -247,20 +247,8 @@ def build_mission(
     Raises:
         MissionBuildError: invalid position or home; ``"target"`` heading without target.
     """
-    if not valid_position(position.lat_deg, position.lon_deg):
-        raise MissionBuildError(
-            f"vehicle position ({position.lat_deg}, {position.lon_deg}) is not valid; "
-            "refusing to build waypoints from it"
-        )
-    if not valid_position(home.lat_deg, home.lon_deg) or not math.isfinite(home.alt_amsl_m):
-        raise MissionBuildError(f"vehicle home {home} is not valid")
     frame = mav_frame(altitude_frame)
-    z = altitude_to_frame(uav.alt_m, frame, home.alt_amsl_m)
-    if altitude_frame == "relative" and z <= 0:
-        raise MissionBuildError(
-            f"UAV {uav.id}: layer altitude {uav.alt_m:.1f} m AMSL is not above home "
-            f"({home.alt_amsl_m:.1f} m AMSL)"
-        )
+    z = _slot_z(uav, position, home, frame)
     if takeoff is None:
         takeoff = position.relative_alt_m < ON_GROUND_BELOW_M
     yaw = heading.yaw_at(uav, target)
@@ -286,6 +274,28 @@ def build_mission(
     if not math.isnan(yaw) and not in_param4:
         items.append(condition_yaw(3, yaw))
     return tuple(items)
+
+
+def _slot_z(uav: PlanUav, position: GlobalPosition, home: HomePosition, frame: int) -> float:
+    """The layer altitude as ``frame``'s z, once position and home are checked.
+
+    Raises:
+        MissionBuildError: invalid position or home, a relative altitude not above home.
+    """
+    if not valid_position(position.lat_deg, position.lon_deg):
+        raise MissionBuildError(
+            f"vehicle position ({position.lat_deg}, {position.lon_deg}) is not valid; "
+            "refusing to build waypoints from it"
+        )
+    if not valid_position(home.lat_deg, home.lon_deg) or not math.isfinite(home.alt_amsl_m):
+        raise MissionBuildError(f"vehicle home {home} is not valid")
+    z = altitude_to_frame(uav.alt_m, frame, home.alt_amsl_m)
+    if canonical_frame(frame) == _M.MAV_FRAME_GLOBAL_RELATIVE_ALT and z <= 0:
+        raise MissionBuildError(
+            f"UAV {uav.id}: layer altitude {uav.alt_m:.1f} m AMSL is not above home "
+            f"({home.alt_amsl_m:.1f} m AMSL)"
+        )
+    return z
 
 
 def condition_yaw(seq: int, yaw_deg: float) -> MissionItem:
