@@ -215,3 +215,59 @@ def test_missing_uav_and_bad_file(plan_uav, tmp_path) -> None:
     with pytest.raises(ScenarioError) as info:
         parse_plan({"origin": {"lat_deg": 1, "lon_deg": 2, "alt_m": 3}})
     assert info.value.field == "uavs"
+
+
+# -- heading ---------------------------------------------------------------------------
+
+
+def _target_doc(plan_uav) -> dict:
+    return {
+        "origin": {"lat_deg": 47.397742, "lon_deg": 8.545594, "alt_m": 488.0},
+        "target_enu_m": [0.0, 2000.0, 0.0],  # 2 km north of the origin
+        "uavs": [plan_uav(1, (1000.0, 0.0, 60.0), 0)],  # 1 km east of it
+    }
+
+
+def test_hold_leaves_every_yaw_nan(plan_uav) -> None:
+    uav = parse_plan(_target_doc(plan_uav)).uav(1)
+    items = build_mission(uav, GlobalPosition(47.3970, 8.5440, 488.2, 0.2), HOME)
+    assert len(items) == 3 and all(math.isnan(i.param4) for i in items)
+
+
+@pytest.mark.parametrize("boresight", [0.0, 90.0])
+def test_facing_the_target_on_px4_and_on_ardupilot(plan_uav, boresight) -> None:
+    from links.mavlink.autopilots import Autopilot
+    from planner.plan.mission import Heading, target_geodetic
+
+    plan = parse_plan(_target_doc(plan_uav))
+    uav = plan.uav(1)
+    target = target_geodetic(plan.target_enu_m, plan.origin)
+    here = GlobalPosition(47.3970, 8.5440, 488.2, 0.2)
+    heading = Heading("target", boresight_deg=boresight)
+    # from 1 km east to 2 km north: the target bears north-west, atan2(-1000, 2000)
+    expected = (math.degrees(math.atan2(-1000.0, 2000.0)) - boresight) % 360.0
+    px4 = build_mission(uav, here, HOME, heading=heading, target=target, autopilot=Autopilot.PX4)
+    assert len(px4) == 3 and math.isnan(px4[0].param4)
+    assert px4[1].param4 == pytest.approx(expected, abs=0.05)  # ENU north vs true north
+    assert px4[2].param4 == px4[1].param4
+    ap = build_mission(
+        uav, here, HOME, heading=heading, target=target, autopilot=Autopilot.ARDUPILOT
+    )
+    assert [i.command for i in ap][2:] == [M.MAV_CMD_NAV_LOITER_UNLIM, M.MAV_CMD_CONDITION_YAW]
+    assert all(math.isnan(i.param4) for i in ap[:3])  # ArduPilot keeps no param4 there
+    assert ap[3].param1 == pytest.approx(px4[1].param4)
+    assert ap[3].param4 == 0.0  # absolute
+
+
+def test_fixed_heading_and_bad_headings(plan_uav) -> None:
+    from planner.plan.mission import Heading
+
+    uav = parse_plan(_target_doc(plan_uav)).uav(1)
+    here = GlobalPosition(47.3970, 8.5440, 488.2, 0.2)
+    items = build_mission(uav, here, HOME, heading=Heading.parse("-90"))
+    assert items[1].param4 == 270.0 and len(items) == 3
+    with pytest.raises(MissionBuildError, match="needs the plan's target"):
+        build_mission(uav, here, HOME, heading=Heading("target"))
+    for bad in ("north", "nan", "inf"):
+        with pytest.raises(ScenarioError, match=r"heading|yaw"):
+            Heading.parse(bad)

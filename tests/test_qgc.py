@@ -91,3 +91,24 @@ def test_amsl_frame_and_nan_params(mission) -> None:
     assert q[0]["params"][3] is None  # NaN → null, as QGC writes it
     assert q[1]["params"][6] == pytest.approx(uav.alt_m)
     json.dumps(doc, allow_nan=False)  # strictly valid JSON
+
+
+def test_the_heading_is_exported_as_it_is_uploaded(plan_uav, tmp_path) -> None:
+    """Hold: every yaw null (NaN); ArduPilot facing a direction: its CONDITION_YAW item."""
+    from planner.plan.mission import Heading
+
+    doc = {
+        "origin": {"lat_deg": 47.397742, "lon_deg": 8.545594, "alt_m": 488.0},
+        "uavs": [plan_uav(4, (320.0, -150.0, 90.0))],
+    }
+    uav = parse_plan(doc).uav(4)
+    here = GlobalPosition(47.3978, 8.5457, 488.1, 0.1)
+    hold = plan_document(build_mission(uav, here, HOME), HOME)["mission"]["items"]
+    assert [it["params"][3] for it in hold] == [None, None, None]
+    fixed = build_mission(
+        uav, here, HOME, heading=Heading.parse("135"), autopilot=Autopilot.ARDUPILOT
+    )
+    path = write_plan(tmp_path / "uav4.plan", fixed, HOME, autopilot=Autopilot.ARDUPILOT)
+    items = json.loads(path.read_text())["mission"]["items"]
+    assert items[-1]["command"] == M.MAV_CMD_CONDITION_YAW and items[-1]["params"][0] == 135.0
+    assert items[-1]["frame"] == M.MAV_FRAME_MISSION and len(items) == 4

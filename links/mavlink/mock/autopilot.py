@@ -57,6 +57,8 @@ class MockAutopilot:
         self._outbox: list[tuple[float, Message]] = []
         self._last_tick = now
         self.heading_deg: float | None = None
+        self.heard: dict[tuple[int, int], int] = {}
+        """Who sent heartbeats: (system id, component id) → ``MAV_TYPE``."""
 
     # -- state, as tests and runners read it -------------------------------------------------
     @property
@@ -143,7 +145,9 @@ class MockAutopilot:
         if target is not None and target not in (0, self.config.sysid):
             return
         gcs = (msg.get_srcSystem(), msg.get_srcComponent())
-        if kind == "COMMAND_LONG":
+        if kind == "HEARTBEAT":
+            self.heard[gcs] = int(msg.type)
+        elif kind == "COMMAND_LONG":
             result, follow = self.commands.handle(msg, now)
             ack = self.mav.command_ack_encode(int(msg.command), result, 0, 0, gcs[0], gcs[1])
             for m in (ack, *follow):
