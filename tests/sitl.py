@@ -280,26 +280,27 @@ def watch_hold(
     timeout_s: float,
 ) -> tuple[float, float, float]:
     """Wait until the vehicle has stayed within ``within_m`` horizontally of ``slot`` for
-    ``hold_s`` wall seconds (it has arrived), then measure for another ``hold_s``; return
-    (mean horizontal, max horizontal, mean vertical) error over that measurement, metres.
-    Fails after ``timeout_s``."""
+    ``hold_s`` seconds of its own time (``GLOBAL_POSITION_INT.time_boot_ms``: simulated
+    seconds, whatever the speed-up), then measure for another ``hold_s``; return (mean
+    horizontal, max horizontal, mean vertical) error over that measurement, metres.
+    ``timeout_s`` (wall) only guards against a hang."""
     client.ask(M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 10.0)
     end = time.monotonic() + timeout_s
-    since: float | None = None
+    since_s: float | None = None
     measured: list[tuple[float, float]] = []
     while time.monotonic() < end:
         msg = client.position(2.0)
         if msg is None:
             continue
         h, v = slot_error_m(msg, *slot)
-        now = time.monotonic()
+        now_s = msg.time_boot_ms / 1000.0
         if h > within_m:
-            since, measured = None, []
+            since_s, measured = None, []
             continue
-        since = since or now
-        if now - since >= hold_s:
+        since_s = now_s if since_s is None else since_s
+        if now_s - since_s >= hold_s:
             measured.append((h, v))
-        if now - since >= 2 * hold_s:
+        if now_s - since_s >= 2 * hold_s:
             hs = [x[0] for x in measured]
             return sum(hs) / len(hs), max(hs), sum(x[1] for x in measured) / len(measured)
     raise AssertionError(f"the vehicle did not hold within {within_m} m of {slot}")

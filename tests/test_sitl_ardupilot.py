@@ -115,6 +115,10 @@ def test_six_nodes_commit_upload_and_verify_from_the_vehicles_positions(copters,
         assert ok, form.logs()
         assert form.all_phase(("verified",)), form.logs()
         plans = {uid: form.plan(uid) for uid in form.scenario.uav_ids}
+        logs = {uid: p.log_path.read_text(encoding="utf-8") for uid, p in form.procs.items()}
+    for uid, log in logs.items():  # each node spoke as its vehicle's companion computer
+        assert f"system {uid} component 1 (ardupilot)" in log
+        assert f"we speak as system {uid} component 191" in log
     print(f"\n6 nodes on 6 cold copters: all verified {took:.1f} s after start")
     assert len({json.dumps(p["uavs"]) for p in plans.values()}) == 1  # one plan
     for uid, plan in plans.items():
@@ -230,7 +234,7 @@ def test_a_copter_flies_to_its_slot_and_a_restarted_node_finds_its_mission(
             client,
             (slot.lat_deg, slot.lon_deg, slot.alt_m),
             within_m=3.0,
-            hold_s=5.0,
+            hold_s=20.0,
             timeout_s=300.0,
         )
     finally:
@@ -310,7 +314,7 @@ def test_a_plane_loiters_around_its_slot(plane, tmp_path, plan_uav) -> None:
             client,
             (slot["lat_deg"], slot["lon_deg"], slot["alt_m"]),
             within_m=radius_m + 40.0,
-            hold_s=20.0,
+            hold_s=100.0,
             timeout_s=400.0,
         )
     finally:

@@ -120,7 +120,7 @@ def test_the_quad_flies_to_its_slot_and_a_restarted_node_finds_its_mission(
     slot = load_plan(plan_path).uav(1)
     t0 = time.monotonic()
     mean_h, max_h, mean_v = watch_hold(
-        gcs, (slot.lat_deg, slot.lon_deg, slot.alt_m), within_m=3.0, hold_s=5.0, timeout_s=300.0
+        gcs, (slot.lat_deg, slot.lon_deg, slot.alt_m), within_m=3.0, hold_s=30.0, timeout_s=300.0
     )
     print(
         f"\nPX4 at speed-up 10: holds its slot {time.monotonic() - t0:.0f} s after the start, "
