@@ -4,6 +4,8 @@
 #
 #   sitl_configs/px4/launch.sh 6            # experiment 1
 #   PX4_SIM_SPEED_FACTOR=10 sitl_configs/px4/launch.sh 1
+#   PX4_DIR=~/PX4-Autopilot sitl_configs/px4/launch.sh 6 gz   # Gazebo x500 models instead
+#                                            # of SIH (needs a gz build; not run by the tests)
 #
 # UAV k (1..N) runs as PX4 instance i = FIRST + k - 1 (0..9: PX4 gives instances above
 # 9 one shared API port) in its own working folder, with MAV_SYS_ID = k (PX4's start
@@ -30,8 +32,9 @@
 #   PARALLAX_SITL_START_TIMEOUT    seconds an instance may take to start (default 60)
 set -uo pipefail
 
-usage="usage: launch.sh N"
+usage="usage: launch.sh N [sih|gz]"
 count="${1:-}"
+mode="${2:-sih}"
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
 first="${PARALLAX_SITL_FIRST_INSTANCE:-0}"
@@ -40,6 +43,8 @@ start_timeout="${PARALLAX_SITL_START_TIMEOUT:-60}"
 
 die() { echo "launch.sh: $*" >&2; exit 2; }
 [[ "$count" =~ ^[0-9]+$ ]] && (( count >= 1 && count <= 10 )) || die "N must be 1..10 ($usage)"
+[[ "$mode" == sih || "$mode" == gz ]] || die "the simulator must be sih or gz ($usage)"
+[[ "$mode" == sih || -n "${PX4_DIR:-}" ]] || die "gz needs a PX4-Autopilot build with Gazebo: set PX4_DIR"
 [[ "$first" =~ ^[0-9]+$ ]] && (( first + count <= 10 )) \
   || die "instances FIRST..FIRST+N-1 must be within 0..9 (PARALLAX_SITL_FIRST_INSTANCE=$first)"
 if [[ -n "${PX4_DIR:-}" ]]; then
@@ -98,9 +103,15 @@ for (( k = 1; k <= count; k++ )); do
   rm -rf "$workdir"
   make_bin "$workdir/bin"
   make_etc "$workdir/rootfs-etc" "$k"
-  ( cd "$workdir" && PX4_SYS_AUTOSTART=10040 PX4_SIM_MODEL=sihsim_quadx \
+  if [[ "$mode" == gz ]]; then
+    sim=(PX4_SYS_AUTOSTART=4001 PX4_SIM_MODEL=gz_x500 PX4_GZ_MODEL_POSE="0,$(( 3 * (k - 1) ))")
+    (( k > 1 )) && sim+=(PX4_GZ_STANDALONE=1)
+  else
+    sim=(PX4_SYS_AUTOSTART=10040 PX4_SIM_MODEL=sihsim_quadx)
+  fi
+  ( cd "$workdir" && exec env "${sim[@]}" \
       PX4_HOME_LAT=47.397742 PX4_HOME_LON="$lon" PX4_HOME_ALT=488 \
-      exec "$workdir/bin/px4" -i "$i" -d "$workdir/rootfs-etc" > "$workdir/px4.log" 2>&1 ) &
+      "$workdir/bin/px4" -i "$i" -d "$workdir/rootfs-etc" > "$workdir/px4.log" 2>&1 ) &
   pids+=("$!")
   names+=("UAV $k (instance $i, pid $!, log $workdir/px4.log)")
 done
