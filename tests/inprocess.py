@@ -50,6 +50,9 @@ class Formation:
         vehicles: ``{uid: MockConfig}``: those nodes fly an in-memory mock vehicle
             (:class:`~links.mavlink.mock.memory.MemoryVehicle`, real MAVLink frames,
             virtual time of its own), reachable afterwards as ``self.vehicles[uid]``.
+        vehicles_of: an earlier formation whose mock vehicles (and their clocks) these
+            nodes connect to instead: the same vehicles, still holding their missions
+            (a node restarted).
         **options: :class:`NodeOptions` fields for every node.
     """
 
@@ -61,6 +64,7 @@ class Formation:
         ids: Iterable[int] | None = None,
         per_node: dict[int, dict[str, Any]] | None = None,
         vehicles: dict[int, MockConfig] | None = None,
+        vehicles_of: Formation | None = None,
         **options: Any,
     ) -> None:
         self.scenario = scenario
@@ -68,6 +72,9 @@ class Formation:
         self.ids = tuple(sorted(scenario.uav_ids if ids is None else ids))
         self.per_node = per_node or {}
         self.mocks = {uid: MockAutopilot(cfg) for uid, cfg in (vehicles or {}).items()}
+        self.clocks = {uid: ManualClock() for uid in self.mocks}
+        if vehicles_of is not None:
+            self.mocks, self.clocks = vehicles_of.mocks, vehicles_of.clocks
         self.vehicles: dict[int, MemoryVehicle] = {}
         self.options = {"round_timeout_s": 5.0, "join_timeout_s": 30.0, **options}
         self.network: MemoryNetwork | None = None
@@ -128,7 +135,7 @@ class Formation:
             return None
 
         def connect() -> MemoryVehicle:
-            self.vehicles[uid] = MemoryVehicle(self.mocks[uid], clock=ManualClock())
+            self.vehicles[uid] = MemoryVehicle(self.mocks[uid], clock=self.clocks[uid])
             return self.vehicles[uid]
 
         return connect

@@ -34,7 +34,7 @@ from planner.runtime.node.mesh import ScheduleLinks, mesh_config
 from planner.runtime.node.options import NodeOptions
 from planner.runtime.node.status import NodeStatus, StatusPublisher
 from planner.runtime.node.systemd import Notifier
-from planner.runtime.node.vehicle import VehicleAdapter, start_positions
+from planner.runtime.node.vehicle import VehicleAdapter, resume_check, start_positions
 from planner.scenario import Scenario
 
 log = logging.getLogger("parallax.node")
@@ -144,6 +144,8 @@ class Node:
 
     async def _life_steps(self) -> None:
         own_position = await self._connect_vehicle()
+        if await self._resume():
+            return
         if self.options.position_source == "vehicle":
             if own_position is None:
                 raise PlannerError("position_source is 'vehicle' but no vehicle is configured")
@@ -172,9 +174,29 @@ class Node:
         self.status.phase = "connecting"
         return await self.vehicle.connect()
 
-    async def _join(self) -> bool:
-        """Open the mesh and wait for every member; False if stopped first."""
-        self.status.phase = "joining"
+    async def _resume(self) -> bool:
+        """A node restarted after its commit: if the vehicle flies the stored plan's
+        mission, leave it alone (no upload), report the plan as verified and keep
+        reporting; True then. False (plan anew) without a vehicle, without a stored
+        plan, or when the vehicle's mission is not the stored plan's."""
+        if self.vehicle is None:
+            return False
+        found = await resume_check(self.vehicle, self.options.state_dir, self.scenario.name)
+        if found is None:
+            return False
+        path, plan = found
+        self.plan, self.plan_path = plan, path
+        st = self.status
+        st.committed = st.verified = True
+        st.converged = True
+        st.x = None if plan.x is None else list(plan.x)
+        st.epoch = plan.commit.epoch if plan.commit is not None else 0
+        st.plan_digest = plan.commit.plan_digest if plan.commit is not None else None
+        st.phase = "verified"
+        await self._open_mesh()
+        return True
+
+    async def _open_mesh(self) -> tuple[MeshConfig, ScheduleLinks]:
         schedule = build_schedule(
             self.scenario, seed=self.options.seed, drop_probability=self.options.link_loss
         )
@@ -183,7 +205,17 @@ class Node:
         self.bus = bus = await asyncio.to_thread(self._bus_factory, config)
         bus.set_info(self._info())
         self._log_endpoints()
-        self.notifier.ready(f"joining: waiting for {len(config.members) - 1} members")
+        others = len(config.members) - 1
+        joining = self.status.phase == "joining"
+        self.notifier.ready(f"joining: waiting for {others} members" if joining else "verified")
+        return config, links
+
+    async def _join(self) -> bool:
+        """Open the mesh and wait for every member; False if stopped first."""
+        self.status.phase = "joining"
+        config, links = await self._open_mesh()
+        bus = self.bus
+        assert bus is not None
         self.runner = EpochRunner(
             bus,
             self.options,

@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import logging
 from collections.abc import Callable, Iterable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -179,6 +180,46 @@ class VehicleAdapter:
                 await asyncio.to_thread(self.link.close)
             except Exception:
                 log.debug("UAV %d: closing the vehicle link failed", self.me, exc_info=True)
+
+
+async def resume_check(
+    vehicle: VehicleAdapter, state_dir: Path, mission: str
+) -> tuple[Path, Plan] | None:
+    """(path, plan) of this node's stored plan when the vehicle holds exactly its
+    mission (a node restarted after the commit, e.g. mid-flight); None, with the reason
+    logged, when there is no stored plan, it cannot be read, or the missions differ.
+    Uploads nothing.
+
+    Raises:
+        PlannerError: the vehicle's mission could not be read back.
+    """
+    from planner.plan.read import load_plan
+
+    me = vehicle.me
+    path = state_dir / f"{mission}-uav{me}-plan.json"
+    if not path.exists():
+        return None
+    try:
+        plan = load_plan(path)
+        plan.uav(me)
+    except (PlannerError, KeyError, ValueError) as exc:
+        log.warning("UAV %d: stored plan %s unusable (%s): planning anew", me, path, exc)
+        return None
+    check = await vehicle.check_mission(plan)
+    if not check.matches:
+        log.info(
+            "UAV %d: the vehicle's mission is not the stored plan's (%s): planning anew",
+            me,
+            "; ".join(check.differences[:3]),
+        )
+        return None
+    log.info(
+        "UAV %d: the vehicle holds the stored plan's mission (%d items, %s): leaving it alone",
+        me,
+        len(check.items),
+        path,
+    )
+    return path, plan
 
 
 async def start_positions(
