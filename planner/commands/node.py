@@ -8,8 +8,9 @@ notifies readiness once its mesh is open, its phase as STATUS, pings the watchdo
 (``WatchdogSec=``) and logs for journald when stderr is the journal (``--log-format``).
 
 Exit status:
-  0  the node committed a plan (and, with a vehicle, uploaded and verified its mission)
-     and was then stopped by SIGINT/SIGTERM
+  0  the node committed a plan (and, with a vehicle, uploaded and verified its mission,
+     or, restarted, found the vehicle holding its stored plan's mission and left it
+     alone) and was then stopped by SIGINT/SIGTERM
   1  runtime failure: no vehicle or no fix in time, peers missing, left out of the
      formation, upload refused or not verified (the reason is logged as an ERROR line)
   2  bad input: scenario, node configuration, option or vehicle URL (one line naming it)
@@ -43,22 +44,34 @@ def _add_vehicle_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--vehicle",
         metavar="URL",
-        help="MAVLink URL of the autopilot (tcp:…, udpin:…, /dev/ttyAMA0,921600, udpin://…)",
+        help="MAVLink URL of the autopilot (tcp:…, udpin:…, /dev/ttyAMA0,921600, udpin://…; "
+        "default: none, plan without uploading)",
     )
-    p.add_argument("--backend", choices=("pymavlink", "mavsdk"))
+    p.add_argument(
+        "--backend",
+        choices=("pymavlink", "mavsdk"),
+        help=f"MAVLink library (default: {NodeOptions.backend})",
+    )
     p.add_argument(
         "--altitude-frame",
         choices=("relative", "amsl", "auto"),
-        help="mission altitudes: relative to home, amsl, or auto (default: amsl for PX4)",
+        help="mission altitudes: relative to home, amsl, or auto (amsl for PX4, relative "
+        f"otherwise; default: {NodeOptions.altitude_frame})",
     )
     add_vehicle_options(p)
 
 
 def configure(p: argparse.ArgumentParser) -> None:
     p.description = __doc__
-    p.add_argument("--config", type=Path, metavar="NODE.toml", help="node configuration file")
-    p.add_argument("--scenario", type=Path, metavar="FILE", help="scenario TOML")
-    p.add_argument("--id", type=int, metavar="N", help="this UAV's id")
+    p.add_argument(
+        "--config",
+        type=Path,
+        metavar="NODE.toml",
+        help="node configuration file (flat TOML, the keys of these options); options given "
+        "on the command line win",
+    )
+    p.add_argument("--scenario", type=Path, metavar="FILE", help="scenario TOML (required)")
+    p.add_argument("--id", type=int, metavar="N", help="this UAV's id in the scenario (required)")
     p.add_argument(
         "--listen",
         action="append",
@@ -76,7 +89,8 @@ def configure(p: argparse.ArgumentParser) -> None:
         "--position",
         dest="position_source",
         choices=("scenario", "vehicle"),
-        help="plan from the scenario's positions or the vehicle's",
+        help="plan from the scenario's positions or the vehicle's "
+        f"(default: {NodeOptions.position_source})",
     )
     p.add_argument(
         "--key-file",
@@ -84,29 +98,81 @@ def configure(p: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help=f"mission key as hex (≥ 32 digits); or set ${KEY_ENV}",
     )
-    p.add_argument("--state-dir", type=Path, metavar="DIR")
-    p.add_argument("--objective", choices=("paper", "crlb"))
-    p.add_argument("--link-loss", type=float, metavar="P")
-    p.add_argument("--seed", type=int)
-    p.add_argument("--join-timeout", dest="join_timeout_s", type=float, metavar="S")
-    p.add_argument("--round-timeout", dest="round_timeout_s", type=float, metavar="S")
-    p.add_argument("--peer-timeout", dest="peer_timeout_s", type=float, metavar="S")
+    p.add_argument(
+        "--state-dir",
+        type=Path,
+        metavar="DIR",
+        help=f"where the committed plan is stored (default: {NodeOptions.state_dir}/)",
+    )
+    p.add_argument(
+        "--objective",
+        choices=("paper", "crlb"),
+        help="override the scenario's [objective].name (default: the scenario's)",
+    )
+    p.add_argument(
+        "--link-loss",
+        type=float,
+        metavar="P",
+        help="simulated drop probability per link (default: the scenario's [comm])",
+    )
+    p.add_argument("--seed", type=int, help="seed of the simulated drops (default: the scenario's)")
+    p.add_argument(
+        "--join-timeout",
+        dest="join_timeout_s",
+        type=float,
+        metavar="S",
+        help=f"wait this long for the vehicle and the other members (default: "
+        f"{NodeOptions.join_timeout_s:g} s)",
+    )
+    p.add_argument(
+        "--round-timeout",
+        dest="round_timeout_s",
+        type=float,
+        metavar="S",
+        help=f"wait this long for a round's messages (default: {NodeOptions.round_timeout_s:g} s)",
+    )
+    p.add_argument(
+        "--peer-timeout",
+        dest="peer_timeout_s",
+        type=float,
+        metavar="S",
+        help=f"a member silent this long is lost and the rest re-plan (default: "
+        f"{NodeOptions.peer_timeout_s:g} s)",
+    )
     p.add_argument(
         "--round-period",
         dest="round_period_s",
         type=float,
         metavar="S",
-        help="least wall time per round (pacing); 0: as fast as messages arrive",
+        help="least wall time per round (pacing); 0: as fast as messages arrive "
+        f"(default: {NodeOptions.round_period_s:g})",
     )
-    p.add_argument("--max-rounds", type=int, metavar="N")
-    p.add_argument("--zenoh-config", dest="zenoh_config_file", type=Path, metavar="JSON5")
+    p.add_argument(
+        "--max-rounds",
+        type=int,
+        metavar="N",
+        help="round limit per epoch (default: the scenario's [dsspa].max_rounds)",
+    )
+    p.add_argument(
+        "--zenoh-config",
+        dest="zenoh_config_file",
+        type=Path,
+        metavar="JSON5",
+        help="a Zenoh configuration file for the field (default: none; loopback endpoints)",
+    )
     p.add_argument(
         "--allow-non-loopback",
         action="store_true",
         default=None,
-        help="accept non-loopback mesh endpoints and a vehicle URL on every interface",
+        help="accept Zenoh endpoints that are not loopback and a vehicle URL on every "
+        "interface (default: refused)",
     )
-    p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    p.add_argument(
+        "--log-level",
+        default="INFO",
+        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+        help="log messages from this level on stderr",
+    )
     p.add_argument(
         "--log-format",
         choices=LOG_FORMATS,
