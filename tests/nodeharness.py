@@ -46,6 +46,7 @@ class NodeFormation:
         self.key_hex = key_hex
         self.key = bytes.fromhex(key_hex) if key_hex else None
         self.procs: dict[int, ChildProcess] = {}
+        self.cmds: dict[int, list[str]] = {}
         self.ports = {uid: free_loopback_port() for uid in self.scenario.uav_ids}
         self.seed_id = min(self.scenario.uav_ids)
         self.seed_ep = f"tcp/127.0.0.1:{self.ports[self.seed_id]}"
@@ -85,6 +86,7 @@ class NodeFormation:
                 ]
                 if uid != self.seed_id:
                     cmd += ["--connect", self.seed_ep]
+                self.cmds[uid] = cmd
                 self.procs[uid] = ChildProcess(
                     f"node{uid}",
                     cmd,
@@ -125,6 +127,18 @@ class NodeFormation:
     def plan(self, uid: int) -> dict[str, Any]:
         path = self.state_dir / f"{self.scenario.name}-uav{uid}-plan.json"
         return json.loads(path.read_text(encoding="utf-8"))
+
+    def restart(self, uid: int, grace_s: float = 15.0) -> int | None:
+        """Stop node ``uid`` (SIGTERM, by PID) and start it again with the same command
+        line (its log: ``node<uid>-restarted.log``); the first process's exit status."""
+        status = self.procs[uid].stop(grace_s)
+        self.procs[uid] = ChildProcess(
+            f"node{uid}",
+            self.cmds[uid],
+            self.workdir / "logs" / f"node{uid}-restarted.log",
+            {"PYTHONUNBUFFERED": "1", **_env()},
+        )
+        return status
 
     def stop(self) -> None:
         if self.bus is not None:

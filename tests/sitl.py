@@ -233,6 +233,37 @@ class Client:
                 return
         raise AssertionError(f"pre-arm checks still failing after {timeout_s} s")
 
+    def armed(self, timeout_s: float = 5.0) -> bool:
+        """Whether the vehicle's next heartbeat says it is armed."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            hb = self._from_vehicle("HEARTBEAT", 1.0)
+            if hb is not None and hb.autopilot != M.MAV_AUTOPILOT_INVALID:
+                return bool(hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+        raise AssertionError("no heartbeat from the vehicle")
+
+    def land(self, timeout_s: float) -> None:
+        """Command a landing (MAV_CMD_NAV_LAND here) and wait until the vehicle has
+        disarmed on the ground."""
+        self.conn.mav.command_long_send(
+            self.sysid, self.compid, M.MAV_CMD_NAV_LAND, 0, 0, 0, 0, math.nan, 0, 0, 0
+        )
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if not self.armed():
+                return
+        raise AssertionError(f"still armed {timeout_s} s after the landing command")
+
+    def climb_past(self, height_m: float, timeout_s: float) -> float:
+        """Wait until the vehicle is ``height_m`` above home; its height then, metres."""
+        self.ask(M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 5.0)
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            msg = self.position(2.0)
+            if msg is not None and msg.relative_alt / 1000.0 > height_m:
+                return msg.relative_alt / 1000.0
+        raise AssertionError(f"not {height_m} m above home after {timeout_s} s")
+
     def position(self, timeout_s: float = 5.0):
         return self._from_vehicle("GLOBAL_POSITION_INT", timeout_s)
 

@@ -102,7 +102,9 @@ def test_every_parameter_of_the_files_is_known_and_set(copters) -> None:
 
 
 def test_six_nodes_commit_upload_and_verify_from_the_vehicles_positions(copters, tmp_path) -> None:
-    """Six ``parallax node`` processes, one per copter, plan from where the copters are."""
+    """Six ``parallax node`` processes, one per copter, plan from where the copters are;
+    then one copter flies its mission and its node, restarted mid-flight, leaves the
+    mission alone (:func:`restart_mid_flight`)."""
     path = SCENARIOS / "altitude-exp1.toml"
 
     def vehicle_of(uid: int) -> list[str]:
@@ -116,6 +118,7 @@ def test_six_nodes_commit_upload_and_verify_from_the_vehicles_positions(copters,
         assert form.all_phase(("verified",)), form.logs()
         plans = {uid: form.plan(uid) for uid in form.scenario.uav_ids}
         logs = {uid: p.log_path.read_text(encoding="utf-8") for uid, p in form.procs.items()}
+        restart_mid_flight(form, RESTARTED)
     for uid, log in logs.items():  # each node spoke as its vehicle's companion computer
         assert f"system {uid} component 1 (ardupilot)" in log
         assert f"we speak as system {uid} component 191" in log
@@ -141,6 +144,54 @@ def test_six_nodes_commit_upload_and_verify_from_the_vehicles_positions(copters,
         assert err_m < 0.02, (uid, err_m)  # a quantum of 1e-7 degree
         assert canonical_frame(hold.frame) == M.MAV_FRAME_GLOBAL_RELATIVE_ALT
         assert hold.z == pytest.approx(slot["alt_m"] - 488.0, abs=0.2)  # home 488.0x m
+
+
+RESTARTED = 2
+"""The UAV whose node is restarted while its copter flies the formation's mission."""
+
+
+def restart_mid_flight(form: NodeFormation, uid: int) -> None:
+    """Copter ``uid`` flies the mission its node verified; the node is stopped (SIGTERM:
+    status 0) and started again with the same command line while it climbs. The new node
+    finds its stored plan, reads the mission back, uploads nothing, reports verified; the
+    copter keeps flying the same mission (read back independently). It lands after."""
+    from links.mavlink.vehicle import PymavlinkVehicle
+
+    vehicle = PymavlinkVehicle.connect(f"tcp:127.0.0.1:{port(uid, serial=1)}")
+    try:
+        vehicle.start_mission(timeout_s=5.0)
+    finally:
+        vehicle.close()
+    client = Client(f"tcp:127.0.0.1:{port(uid, serial=1)}")
+    try:
+        before = [(i.command, i.x, i.y, i.z) for i in client.read_mission()]
+        climbing = client.climb_past(10.0, timeout_s=120.0)
+        t0 = time.monotonic()
+        assert form.restart(uid) == 0, form.logs()
+        log_path = form.procs[uid].log_path
+        end = time.monotonic() + 120.0
+        while "leaving it alone" not in log_path.read_text() and time.monotonic() < end:
+            assert form.procs[uid].popen.poll() is None, log_path.read_text()
+            time.sleep(0.5)  # polls a log file a real process writes: no settling
+        took = time.monotonic() - t0
+        log = log_path.read_text()
+        assert "leaving it alone" in log, log
+        assert "uploaded and verified" not in log and "ERROR" not in log, log
+        assert client.armed()
+        assert client.climb_past(climbing + 5.0, timeout_s=120.0) > climbing  # still flying
+        assert [(i.command, i.x, i.y, i.z) for i in client.read_mission()] == before
+        print(f"\nnode {uid} restarted mid-flight: mission left alone {took:.1f} s after SIGTERM")
+        ok = form.wait(  # the new process's status: verified, never joined an epoch
+            lambda o: (
+                o.statuses.get(uid, {}).get("verified") is True
+                and o.statuses[uid].get("join_s") is None
+            ),
+            60.0,
+        )
+        client.land(timeout_s=180.0)
+    finally:
+        client.close()
+    assert ok, "the restarted node's status never said verified"
 
 
 def test_upload_formation_script_puts_a_mission_on_each_copter(copters, tmp_path) -> None:

@@ -6,15 +6,6 @@
 As a service (systemd ``Type=notify``, sample unit in sitl_configs/systemd/): it
 notifies readiness once its mesh is open, its phase as STATUS, pings the watchdog
 (``WatchdogSec=``) and logs for journald when stderr is the journal (``--log-format``).
-
-Exit status:
-  0  the node committed a plan (and, with a vehicle, uploaded and verified its mission,
-     or, restarted, found the vehicle holding its stored plan's mission and left it
-     alone) and was then stopped by SIGINT/SIGTERM
-  1  runtime failure: no vehicle or no fix in time, peers missing, left out of the
-     formation, upload refused or not verified (the reason is logged as an ERROR line)
-  2  bad input: scenario, node configuration, option or vehicle URL (one line naming it)
-  3  reserved: a node restarted after the commit that cannot rejoin its formation
 """
 
 from __future__ import annotations
@@ -36,6 +27,17 @@ if TYPE_CHECKING:
     from links.mesh.bus import Bus, MeshConfig
 
 KEY_ENV = "PARALLAX_MISSION_KEY"
+EXIT_CODES = """\
+exit status:
+  0  the node committed a plan (and, with a vehicle, uploaded and verified its mission,
+     or, restarted, found the vehicle holding its stored plan's mission and left it
+     alone) and was then stopped by SIGINT/SIGTERM
+  1  runtime failure: no vehicle or no fix in time, peers missing, left out of the
+     formation, upload refused or not verified (the reason is logged as an ERROR line)
+  2  bad input: scenario, node configuration, option or vehicle URL (one line naming it)
+  3  reserved: a node restarted after the commit that cannot rejoin its formation
+  130  interrupted (Ctrl-C) before the node started"""
+"""The node's exit statuses, shown by ``parallax node --help``."""
 
 
 def _add_vehicle_arguments(p: argparse.ArgumentParser) -> None:
@@ -63,6 +65,7 @@ def _add_vehicle_arguments(p: argparse.ArgumentParser) -> None:
 
 def configure(p: argparse.ArgumentParser) -> None:
     p.description = __doc__
+    p.epilog = EXIT_CODES
     p.add_argument(
         "--config",
         type=Path,
