@@ -4,7 +4,8 @@ read missions and parameters back independently, watch a flight.
 The binaries are looked for in ``$PARALLAX_SITL_DIR`` or ``../shared/sitl`` from the
 project root; a test that needs them skips, saying where it looked, when they are
 absent. Launchers run in their own process group and are stopped by it; instances use
-numbers from :data:`FIRST_ARDUPILOT` / :data:`PX4_INSTANCE` up, away from the usual 0.
+numbers of their own (:data:`FIRST_ARDUPILOT`, :data:`PLANE_INSTANCE`,
+:data:`PX4_INSTANCE`), away from a user's 0… and below 40 (kept for other tests).
 
 Every wait is on a condition (a launcher's line, a MAVLink message) with a generous
 bound that only guards against a hang.
@@ -34,6 +35,8 @@ M = dialect
 ROOT = Path(__file__).resolve().parents[1]
 FIRST_ARDUPILOT = 20
 """Instance of the first ArduPilot UAV (TCP 5960): clear of a user's instances 0…"""
+PLANE_INSTANCE = 27
+"""Instance of the tests' ArduPlane (TCP 6030), apart from the copters 20…25."""
 PX4_INSTANCE = 8
 """PX4 instance of the tests (PX4 shares one API port above instance 9)."""
 

@@ -6,7 +6,7 @@ on) starts six copters; on them: every parameter name of the files is read back;
 cold start (read back independently); ``upload_formation.sh`` uploads to each;
 both backends upload; a copter flies its mission at speed-up 5 until it holds its slot;
 a restarted node's check finds the flying mission matches; killing one instance ends
-the launcher with status 1. A plane loiters around its slot. Figures are printed (run
+the launcher with status 1. A plane (instance 27) loiters around its slot. Figures are printed (run
 with ``-s``) and recorded in docs/sitl.md.
 """
 
@@ -25,6 +25,7 @@ import pytest
 from nodeharness import SCENARIOS, NodeFormation
 from sitl import (
     FIRST_ARDUPILOT,
+    PLANE_INSTANCE,
     ROOT,
     Client,
     launch,
@@ -324,7 +325,7 @@ def test_killing_an_instance_ends_the_launcher_with_an_error(copters) -> None:
 @pytest.fixture
 def plane(tmp_path):
     require("ardupilot", "arduplane")
-    env = {"PARALLAX_SITL_FIRST_INSTANCE": "27"}
+    env = {"PARALLAX_SITL_FIRST_INSTANCE": str(PLANE_INSTANCE)}
     with launch("ardupilot/launch.sh", "plane", "1", "5", env=env, workdir=tmp_path) as launcher:
         launcher.read_until(r"all 1 instances listening", 120.0)
         yield launcher
@@ -332,7 +333,8 @@ def plane(tmp_path):
 
 def test_a_plane_loiters_around_its_slot(plane, tmp_path, plan_uav) -> None:
     wanted = read_parm_file(CONFIGS / "plane.parm")
-    client = Client(f"tcp:127.0.0.1:{port(1, first=27)}")  # SERIAL0 starts the simulation
+    # SERIAL0 first: it starts the simulation
+    client = Client(f"tcp:127.0.0.1:{port(1, first=PLANE_INSTANCE)}")
     try:
         got = {name: client.param(name) for name in wanted}
     finally:
@@ -341,14 +343,14 @@ def test_a_plane_loiters_around_its_slot(plane, tmp_path, plan_uav) -> None:
     assert got == pytest.approx(wanted)
     plan_path = near_plan(tmp_path / "near.json", plan_uav, {1: (600.0, 400.0, 120.0)})
     radius_m = 80.0
-    client = Client(f"tcp:127.0.0.1:{port(1, serial=1, first=27)}")
+    client = Client(f"tcp:127.0.0.1:{port(1, serial=1, first=PLANE_INSTANCE)}")
     try:
         client.wait_prearm(120.0)  # a plane refuses to arm for a while after its fix
     finally:
         client.close()
     r = upload(
         "--vehicle",
-        f"tcp:127.0.0.1:{port(1, first=27)}",
+        f"tcp:127.0.0.1:{port(1, first=PLANE_INSTANCE)}",
         "--plan",
         str(plan_path),
         "--id",
@@ -359,7 +361,7 @@ def test_a_plane_loiters_around_its_slot(plane, tmp_path, plan_uav) -> None:
     )
     assert r.returncode == 0, r.stdout + r.stderr
     slot = json.loads(plan_path.read_text())["uavs"][0]
-    client = Client(f"tcp:127.0.0.1:{port(1, serial=1, first=27)}")
+    client = Client(f"tcp:127.0.0.1:{port(1, serial=1, first=PLANE_INSTANCE)}")
     try:
         mean_h, max_h, mean_v = watch_hold(
             client,
