@@ -2,10 +2,11 @@
 read missions and parameters back independently, watch a flight.
 
 The binaries are looked for in ``$PARALLAX_SITL_DIR`` or ``../shared/sitl`` from the
-project root; a test that needs them skips, saying where it looked, when they are
-absent. Launchers run in their own process group and are stopped by it; instances use
-numbers of their own (:data:`FIRST_ARDUPILOT`, :data:`PLANE_INSTANCE`,
-:data:`PX4_INSTANCE`), away from a user's 0… and below 40 (kept for other tests).
+project root (or from the main checkout of a git worktree); a test that needs them
+skips, saying where it looked, when they are absent. Launchers run in their own process
+group and are stopped by it; instances use numbers of their own
+(:data:`FIRST_ARDUPILOT`, :data:`PLANE_INSTANCE`, :data:`PX4_INSTANCE`), away from a
+user's 0… and below 40 (kept for other tests).
 
 Every wait is on a condition (a launcher's line, a MAVLink message) with a generous
 bound that only guards against a hang.
@@ -42,8 +43,22 @@ PX4_INSTANCE = 8
 
 
 def sitl_dir() -> Path:
+    """``$PARALLAX_SITL_DIR``, else ``../shared/sitl`` beside the project, else (in a git
+    worktree, whose ``.git`` is a file naming the main checkout's) beside the main
+    checkout."""
     env = os.environ.get("PARALLAX_SITL_DIR")
-    return Path(env) if env else ROOT.parent / "shared" / "sitl"
+    if env:
+        return Path(env)
+    beside = ROOT.parent / "shared" / "sitl"
+    dotgit = ROOT / ".git"
+    if beside.exists() or not dotgit.is_file():
+        return beside
+    text = dotgit.read_text(encoding="utf-8", errors="replace").strip()
+    if not text.startswith("gitdir:"):
+        return beside
+    gitdir = Path(text.removeprefix("gitdir:").strip())  # MAIN/.git/worktrees/NAME
+    main_shared = gitdir.parents[2].parent / "shared" / "sitl"
+    return main_shared if main_shared.exists() else beside
 
 
 def require(*parts: str) -> Path:
