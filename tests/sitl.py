@@ -222,9 +222,10 @@ class Client:
         c.mav.mission_ack_send(self.sysid, self.compid, M.MAV_MISSION_ACCEPTED, 0)
         return items
 
-    def param(self, name: str, timeout_s: float = 3.0) -> float | None:
+    def param(self, name: str, timeout_s: float = 10.0) -> float | None:
         """The value of parameter ``name`` (ints decoded as PX4 sends them), None if the
-        vehicle does not answer for it."""
+        vehicle does not answer for it (asked again every half second: under the whole
+        suite's load a request or its answer over PX4's UDP link went missing for 3 s)."""
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
             self.conn.mav.param_request_read_send(self.sysid, self.compid, name.encode(), -1)
