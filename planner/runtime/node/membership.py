@@ -123,15 +123,19 @@ async def join(
     timeout_s: float,
     clock: Callable[[], float],
     stop: asyncio.Event,
+    interrupt: Callable[[], bool] | None = None,
 ) -> bool:
-    """Wait until an authentic message of every peer has arrived; False if stopped first.
+    """Wait until a signed heartbeat of every peer has arrived; False if stopped first,
+    or as soon as ``interrupt()`` says so (it sees the heartbeats as they come).
 
     Raises:
         PlannerError: some peers did not join within ``timeout_s``.
     """
     deadline = clock() + timeout_s
     while not stop.is_set():
-        heard = set(bus.last_heard())
+        if interrupt is not None and interrupt():
+            return False
+        heard = set(bus.latest("beat"))
         if peers <= heard:
             return True
         if clock() > deadline:

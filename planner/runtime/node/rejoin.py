@@ -8,7 +8,7 @@ On start, before it plans, a node looks for what an earlier life of it left:
   used again if it reads, its digest is that of its ``x``, its epoch number is that of
   its member list, this UAV is a member, and it was made under the same mission key; the
   node then announces itself committed and re-uploads (or re-verifies) its mission. A
-  plan that does not check out is one clear error, never flown.
+  plan that does not check out is never flown: the node logs why and plans anew.
 - **the formation's state**, from the members' signed heartbeats: if a majority of the
   other members have committed one plan (same digest and member list), the node asks
   one of them for it (info query), checks it and adopts it, or, if the plan leaves it
@@ -80,7 +80,7 @@ def check_plan(plan: Plan, scenario: Scenario, me: int, where: str) -> None:
     c = plan.commit
     if c is None or plan.x is None:
         raise PlannerError(f"{where}: not a committed plan")
-    if plan.mission != scenario.name:
+    if plan.mission not in (None, scenario.name):
         raise PlannerError(f"{where}: a plan of mission {plan.mission!r}")
     if digest_of(plan.x) != c.plan_digest:
         raise PlannerError(f"{where}: its digest {c.plan_digest} is not that of its plan")
@@ -92,31 +92,30 @@ def check_plan(plan: Plan, scenario: Scenario, me: int, where: str) -> None:
         raise PlannerError(f"{where}: UAV {me} is not a member of it")
 
 
-def stored(state_dir: Path, scenario: Scenario, me: int, key: bytes | None) -> Stored | None:
-    """This node's stored plan if an earlier life of it, under this key, made one.
-
-    Raises:
-        PlannerError: a plan is there but does not check out (it is never flown then).
-    """
+def stored(
+    state_dir: Path, scenario: Scenario, me: int, key: bytes | None
+) -> tuple[Stored | None, str | None]:
+    """This node's stored plan if an earlier life of it, under this key, made one; else
+    None and why not (None: there is nothing stored)."""
     path = plan_path(state_dir, scenario.name, me)
     session = session_path(state_dir, scenario.name, me)
-    if not path.exists() or not session.exists():
-        return None
+    if not path.exists():
+        return None, None
     try:
         doc = json.loads(session.read_text(encoding="utf-8"))
     except (OSError, ValueError):
-        doc = None
+        return None, f"{session} is missing or does not read"
     if not isinstance(doc, dict) or doc.get("key") != key_digest(key):
-        return None  # another mission's (another key): plan anew, it will be replaced
+        return None, "it was made under another mission key"
     try:
         plan = load_plan(path)
-    except (ScenarioError, OSError) as exc:
-        raise PlannerError(f"stored plan {path}: {exc}") from None
-    check_plan(plan, scenario, me, f"stored plan {path}")
+        check_plan(plan, scenario, me, str(path))
+    except (ScenarioError, PlannerError, OSError) as exc:
+        return None, str(exc)
     assert plan.commit is not None
     if doc.get("plan_digest") != plan.commit.plan_digest:
-        raise PlannerError(f"stored plan {path}: not the plan of its session file")
-    return Stored(plan, doc.get("uploaded") is True)
+        return None, f"{path} is not the plan of its session file"
+    return Stored(plan, doc.get("uploaded") is True), None
 
 
 @dataclass(frozen=True)
@@ -135,17 +134,29 @@ class Formation:
     holders: tuple[int, ...] = ()
 
 
+class RejoinError(PlannerError):
+    """A restarted node cannot rejoin its formation (exit status 3)."""
+
+
+MIDWAY_ROUND = 4
+"""A member planning past this round has been at it a while: not a first start."""
+
+
 def judge_beats(beats: Mapping[int, Envelope], scenario: Scenario, me: int) -> Formation:
     """The formation's state from the latest heartbeat of each member."""
     others = [j for j in scenario.uav_ids if j != me]
     need = len(others) // 2 + 1
-    busy, commits = 0, {}
+    busy, epoch, commits = 0, 0, {}
     for j in others:
         env = beats.get(j)
         body: dict[str, Any] = {} if env is None else env.body
-        if body.get("phase") not in BUSY_PHASES:
+        phase, rnd = body.get("phase"), body.get("round")
+        if phase not in BUSY_PHASES:
+            continue
+        if phase == "planning" and not (type(rnd) is int and rnd > MIDWAY_ROUND):
             continue
         busy += 1
+        epoch = max(epoch, env.epoch if env is not None else 0)
         members = body.get("members")
         if body.get("phase") in DONE_PHASES and isinstance(members, list):
             key = (body.get("plan_digest"), tuple(m for m in members if type(m) is int))
@@ -154,7 +165,14 @@ def judge_beats(beats: Mapping[int, Envelope], scenario: Scenario, me: int) -> F
         if isinstance(digest, str) and len(holders) >= need:
             epoch = len(scenario.uav_ids) - len(members)
             return Formation("committed", digest, members, epoch, tuple(holders))
-    return Formation("busy" if busy >= need else "fresh")
+    return Formation("busy", epoch=epoch) if busy >= need else Formation("fresh")
+
+
+def busy_message(me: int, formation: Formation) -> str:
+    return (
+        f"UAV {me} started again while its formation plans (epoch {formation.epoch}): "
+        "its rounds are lost, it cannot rejoin; the others plan around it"
+    )
 
 
 def adopt(info: Mapping[str, Any], formation: Formation, scenario: Scenario, me: int) -> Plan:
@@ -170,7 +188,7 @@ def adopt(info: Mapping[str, Any], formation: Formation, scenario: Scenario, me:
     if plan.commit is None or plan.commit.plan_digest != formation.digest:
         raise PlannerError("the plan a member sent is not the one the formation committed")
     if me not in formation.members:
-        raise PlannerError(
+        raise RejoinError(
             f"the formation committed plan {formation.digest} (epoch {formation.epoch}) "
             f"without UAV {me}; it cannot rejoin"
         )

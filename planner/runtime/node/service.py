@@ -1,10 +1,12 @@
 """The node as an asyncio service: its life, its task group, signals, and closing.
 
 One task group holds the planner's life (vehicle, join, epochs, store, upload), the
-status publisher and the signal watcher; the node then keeps reporting until it is
-stopped (SIGINT, SIGTERM or :meth:`Node.request_stop`). The transports come from
-factories, so the same node runs over Zenoh and MAVLink in the field, and in one
-process over the memory mesh in tests.
+status publisher, the signal watcher and the systemd watchdog; the node then keeps
+reporting until it is stopped (SIGINT, SIGTERM or :meth:`Node.request_stop`). The
+transports come from factories, so the same node runs over Zenoh and MAVLink in the
+field, and in one process over the memory mesh in tests. Under systemd
+(:mod:`.systemd`) it notifies ``READY=1`` once its mesh is open (its endpoints logged),
+its phase as ``STATUS=``, and ``STOPPING=1`` when it stops.
 """
 
 from __future__ import annotations
@@ -27,10 +29,14 @@ from planner.assemble import Epoch, build_epoch, build_schedule
 from planner.errors import PlannerError, ScenarioError
 from planner.plan.document import Commit, Plan, build_plan, plan_digest, store_plan
 from planner.runtime.node.epoch import EpochRunner, Outcome
+from planner.runtime.node.logs import listening_endpoints
 from planner.runtime.node.membership import Membership, join
 from planner.runtime.node.mesh import ScheduleLinks, mesh_config
 from planner.runtime.node.options import NodeOptions
+from planner.runtime.node.rejoin import Formation, RejoinError, judge_beats
+from planner.runtime.node.restart import Restarts
 from planner.runtime.node.status import NodeStatus, StatusPublisher
+from planner.runtime.node.systemd import Notifier
 from planner.runtime.node.vehicle import VehicleAdapter, start_positions
 from planner.scenario import Scenario
 
@@ -38,11 +44,16 @@ log = logging.getLogger("parallax.node")
 
 EXIT_OK = 0
 EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+"""Bad input (scenario, configuration, option): set by the command line."""
+EXIT_CANNOT_REJOIN = 3
+"""A restarted node that cannot rejoin its formation (it re-planned or committed without
+it); a service manager should not restart it (systemd: ``RestartPreventExitStatus=3``)."""
 REJECT_LOG_PERIOD_S = 10.0
 """Least time between two log lines summarising refused messages."""
 
 
-class Node:
+class Node(Restarts):
     """One UAV's planner: owns the bus, the vehicle link and the planning state.
 
     Args:
@@ -52,6 +63,8 @@ class Node:
         vehicle_factory: opens the vehicle link; None plans without a vehicle.
         clock: the running event loop's clock (its timers bound every wait).
         signals: stop on SIGINT and SIGTERM (off for nodes sharing a process).
+        notifier: the systemd notifier (default: from ``$NOTIFY_SOCKET``, a no-op
+            without it).
     """
 
     def __init__(
@@ -63,6 +76,7 @@ class Node:
         vehicle_factory: Callable[[], Any] | None = None,
         clock: Callable[[], float] = time.monotonic,
         signals: bool = True,
+        notifier: Notifier | None = None,
     ) -> None:
         if options.node_id not in scenario.uav_ids:
             raise ScenarioError("--id", f"UAV {options.node_id} is not in the scenario")
@@ -87,6 +101,9 @@ class Node:
         self._rejects_logged_at = -math.inf
         self._start_enu: list[float] | None = None
         self._ready: Epoch | None = None  # epoch 0, built while the others join
+        self.notifier = notifier if notifier is not None else Notifier()
+        self._notified_phase = ""
+        self._cannot_rejoin = False
 
     # -- public --------------------------------------------------------------------
 
@@ -103,6 +120,7 @@ class Node:
         try:
             async with asyncio.TaskGroup() as tg:
                 tg.create_task(self._watch_signals())
+                tg.create_task(self.notifier.watchdog(self._stop))
                 main = tg.create_task(self._life())
                 tg.create_task(self._publisher.run(self._refresh_status, self._info, self._stop))
                 await main
@@ -110,10 +128,14 @@ class Node:
                     await self._stop.wait()  # keep reporting status until told to stop
                 self._stop.set()
         finally:
+            self.notifier.stopping(f"stopping ({self.status.phase})")
             await self._close()
+            self.notifier.close()
         ok = self.status.error is None and self.status.committed
         if self.vehicle_expected:
             ok = ok and bool(self.status.verified)
+        if self._cannot_rejoin:
+            return EXIT_CANNOT_REJOIN
         return EXIT_OK if ok else EXIT_FAILED
 
     # -- life ----------------------------------------------------------------------
@@ -122,6 +144,7 @@ class Node:
         try:
             await self._life_steps()
         except (PlannerError, MeshError) as exc:
+            self._cannot_rejoin = isinstance(exc, RejoinError)
             self._fail(str(exc))
         except Exception as exc:  # a bug: report it, keep the process alive for status
             log.exception("node %d failed", self.me)
@@ -134,6 +157,8 @@ class Node:
 
     async def _life_steps(self) -> None:
         own_position = await self._connect_vehicle()
+        if await self._resume():
+            return
         if self.options.position_source == "vehicle":
             if own_position is None:
                 raise PlannerError("position_source is 'vehicle' but no vehicle is configured")
@@ -164,9 +189,7 @@ class Node:
         self.status.phase = "connecting"
         return await self.vehicle.connect()
 
-    async def _join(self) -> bool:
-        """Open the mesh and wait for every member; False if stopped first."""
-        self.status.phase = "joining"
+    async def _open_mesh(self) -> tuple[MeshConfig, ScheduleLinks]:
         schedule = build_schedule(
             self.scenario, seed=self.options.seed, drop_probability=self.options.link_loss
         )
@@ -174,6 +197,19 @@ class Node:
         config = mesh_config(self.scenario, self.options, links, self._clock)
         self.bus = bus = await asyncio.to_thread(self._bus_factory, config)
         bus.set_info(self._info())
+        self._log_endpoints()
+        others = len(config.members) - 1
+        joining = self.status.phase == "joining"
+        waiting = f"joining: waiting for {others} members"
+        self.notifier.ready(waiting if joining else self.status.phase)
+        return config, links
+
+    async def _join(self) -> bool:
+        """Open the mesh and wait for every member; False if stopped first."""
+        self.status.phase = "joining"
+        config, links = await self._open_mesh()
+        bus = self.bus
+        assert bus is not None
         self.runner = EpochRunner(
             bus,
             self.options,
@@ -184,7 +220,17 @@ class Node:
             stop=self._stop,
         )
         peers = config.members - {self.me}
-        if not await join(bus, peers, self.options.join_timeout_s, self._clock, self._stop):
+        seen: list[Formation] = []
+
+        def restarted() -> bool:  # a majority is past joining: this node started again
+            f = judge_beats(bus.latest("beat"), self.scenario, self.me)
+            seen[:] = [f] if f.kind != "fresh" else []
+            return bool(seen)
+
+        timeout = self.options.join_timeout_s
+        if not await join(bus, peers, timeout, self._clock, self._stop, interrupt=restarted):
+            if seen:
+                await self._rejoin(seen[0])
             return False
         self.status.joined_s = self._clock()
         log.info("UAV %d: all %d members joined", self.me, len(config.members))
@@ -245,23 +291,34 @@ class Node:
         )
         self.plan = plan
         self.plan_path = store_plan(self.options.state_dir, self.scenario.name, self.me, plan)
+        self._session(plan, uploaded=False)
         log.info("UAV %d: plan stored in %s", self.me, self.plan_path)
         if self.vehicle is None:
             self.status.phase = "committed"
             return
-        if self._stop.is_set():
-            return
-        self.status.phase = "uploading"
-        try:
-            items = await self.vehicle.upload(plan)
-        except PlannerError:
-            self.status.verified = False
-            raise
-        self.status.verified = True
-        self.status.phase = "verified"
-        log.info("UAV %d: %d mission items uploaded and verified", self.me, items)
+        await self._upload(plan)
 
     # -- reporting -------------------------------------------------------------------
+
+    def _log_endpoints(self) -> None:
+        """Where the node listens and whom it connects to (and, in a process of its own,
+        the TCP ports it really listens on, port 0 resolved)."""
+        o = self.options
+        bound = listening_endpoints() if self._signals else []
+        log.info(
+            "UAV %d: mesh listening on %s%s, connecting to %s",
+            self.me,
+            ", ".join(o.listen) or "(Zenoh configuration file)",
+            f" (bound {', '.join(bound)})" if bound else "",
+            ", ".join(o.connect) or "nobody (the others connect here)",
+        )
+
+    def _notify_phase(self) -> None:
+        st = self.status
+        if st.phase != self._notified_phase:
+            self._notified_phase = st.phase
+            text = st.phase if st.error is None else f"{st.phase}: {st.error}"
+            self.notifier.status(text)
 
     def _info(self) -> dict[str, Any]:
         """What the node answers on its info queryable (the ground station asks for it)."""
@@ -279,6 +336,7 @@ class Node:
 
     def _refresh_status(self) -> Bus | None:
         """Bring the traffic counters and the global cost up to date; the open bus."""
+        self._notify_phase()
         bus = self.bus
         if bus is None or bus.closed:
             return None

@@ -131,6 +131,7 @@ class StatusPublisher:
             "epoch": st.epoch,
             "members": list(st.members),
             "phase": st.phase,
+            "round": st.round,
             "plan_digest": st.plan_digest,
         }
 
