@@ -109,17 +109,9 @@ class Formation:
     ) -> None:
         assert self.loop is not None and self.network is not None
         for uid in self.ids:
-            opts = {**self.options, **self.per_node.get(uid, {})}
-            options = NodeOptions(node_id=uid, state_dir=self.state_dir, **opts)
-            self.nodes[uid] = Node(
-                self.scenario,
-                options,
-                bus_factory=self.network.attach,
-                vehicle_factory=self._vehicle_factory(uid),
-                clock=self.loop.time,
-                signals=False,
-            )
+            self.nodes[uid] = self._node(uid)
         async with asyncio.TaskGroup() as tg:
+            self._tg = tg
             for uid, node in self.nodes.items():
                 self._tasks[uid] = tg.create_task(self._life(uid, node))
             if script is not None:
@@ -129,6 +121,26 @@ class Formation:
             finally:
                 for node in self.nodes.values():
                     node.request_stop()
+
+    def _node(self, uid: int) -> Node:
+        assert self.loop is not None and self.network is not None
+        opts = {**self.options, **self.per_node.get(uid, {})}
+        options = NodeOptions(node_id=uid, state_dir=self.state_dir, **opts)
+        return Node(
+            self.scenario,
+            options,
+            bus_factory=self.network.attach,
+            vehicle_factory=self._vehicle_factory(uid),
+            clock=self.loop.time,
+            signals=False,
+        )
+
+    def start_again(self, uid: int) -> None:
+        """Start a new node for ``uid`` (after :meth:`kill`), as a restarted process:
+        the same options and state directory, nothing else kept."""
+        self.nodes[uid] = node = self._node(uid)
+        self.exit_codes.pop(uid, None)
+        self._tasks[uid] = self._tg.create_task(self._life(uid, node))
 
     def _vehicle_factory(self, uid: int) -> Callable[[], MemoryVehicle] | None:
         if uid not in self.mocks:
