@@ -4,7 +4,10 @@ buses (Zenoh peer sessions, or in memory for tests).
 Modules, one concept each:
 
 - :mod:`~links.mesh.keys` — key expressions under ``parallax/<mission>``;
-- :mod:`~links.mesh.wire` — the versioned, optionally signed envelope and its validation;
+- :mod:`~links.mesh.wire` — the binary header, tag and signature, checked before the body;
+- :mod:`~links.mesh.body` — bodies: a JSON skeleton and a float64 block, decoded flat;
+- :mod:`~links.mesh.identity` — per-member Ed25519 identities and the roster;
+- :mod:`~links.mesh.endpoints` — endpoint strings (loopback or not), without Zenoh;
 - :mod:`~links.mesh.linkmodel` — the ``LinkModel`` interface applied on receipt;
 - :mod:`~links.mesh.inbox` — validation + link model + bounded ring on receipt;
 - :mod:`~links.mesh.bus` — the ``Bus`` interface and ``MeshConfig``;
