@@ -88,3 +88,42 @@ def test_a_killed_process_is_replanned_around(tmp_path):
     assert d.min() >= form.scenario.min_separation_m
     assert form.exit_codes[victim] == -signal.SIGKILL
     assert all(form.exit_codes[i] == 0 for i in survivors), form.exit_codes
+
+
+def test_processes_started_again_resume_after_the_commit_and_exit_3_mid_plan(tmp_path):
+    """Two restarts by SIGTERM and the same command line: UAV 4 while the formation plans
+    (it exits 3 with one line within the peer timeout, the others plan without it), then
+    UAV 2 after the commit (it resumes its stored plan: no epoch joined, exit 0)."""
+    path = SCENARIOS / "paper-exp1.toml"
+    extra = ["--peer-timeout", "1.5", "--round-period", "0.5"]
+    with NodeFormation(path, tmp_path, extra=extra) as form:
+        ids = form.scenario.uav_ids
+        mid = form.wait(
+            lambda o: all(
+                o.statuses.get(i, {}).get("round", -1) >= 6 and not o.statuses[i].get("committed")
+                for i in ids
+            ),
+            120.0,
+        )
+        assert mid, form.logs()
+        assert form.restart(4) == 1  # stopped before it had a plan
+        assert form.procs[4].popen.wait(30.0) == 3, form.logs()  # exit status 3
+        survivors = [i for i in ids if i != 4]
+        assert form.wait(lambda o: form.all_phase(DONE, survivors), 180.0), form.logs()
+        digest = form.plan(2)["plan_digest"]
+        assert form.restart(2) == 0
+        again = form.wait(
+            lambda o: (
+                o.statuses.get(2, {}).get("phase") == "committed"
+                and o.statuses[2].get("join_s") is None
+            ),
+            60.0,
+        )
+        assert again, form.logs()
+        assert form.observer.statuses[2]["plan_digest"] == digest
+        form.exit_codes[4] = form.procs[4].stop(5.0)  # exited already: closes its files
+    log4 = (tmp_path / "logs" / "node4-restarted.log").read_text(encoding="utf-8")
+    assert "cannot rejoin" in log4 and "Traceback" not in log4
+    assert sum("cannot rejoin" in line for line in log4.splitlines()) == 1
+    assert all(form.plan(i)["members"] == survivors for i in survivors)
+    assert all(form.exit_codes[i] == 0 for i in survivors), form.exit_codes
