@@ -29,13 +29,15 @@ if TYPE_CHECKING:
 KEY_ENV = "PARALLAX_MISSION_KEY"
 EXIT_CODES = """\
 exit status:
-  0  the node committed a plan (and, with a vehicle, uploaded and verified its mission,
-     or, restarted, found the vehicle holding its stored plan's mission and left it
-     alone) and was then stopped by SIGINT/SIGTERM
+  0  the node committed a plan (and, with a vehicle, uploaded and verified its mission;
+     or, started again, resumed its stored plan or adopted the formation's) and was
+     then stopped by SIGINT/SIGTERM
   1  runtime failure: no vehicle or no fix in time, peers missing, left out of the
      formation, upload refused or not verified (the reason is logged as an ERROR line)
-  2  bad input: scenario, node configuration, option or vehicle URL (one line naming it)
-  3  reserved: a node restarted after the commit that cannot rejoin its formation
+  2  bad input: scenario, node configuration, option or vehicle URL, no mission key on
+     non-loopback endpoints without --insecure (one line naming it)
+  3  started again, it cannot rejoin: its formation plans already, or committed a plan
+     without it (one line; do not restart it: RestartPreventExitStatus=3)
   130  interrupted (Ctrl-C) before the node started"""
 """The node's exit statuses, shown by ``parallax node --help``."""
 
