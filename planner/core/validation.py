@@ -20,7 +20,7 @@ iterate moves) and the one it commits:
 
 An honest proposal is a converged iterate, so it passes all four on every node, and a
 clean run rejects nothing: the node-by-node simulation runs the same checks in the same
-rounds as the onboard node; the vectorised one (:mod:`planner.runtime.fleet`), which has
+rounds as the onboard node; the vectorised one (``Fleet``), which has
 no attacker to meet, does not run them, and commits the same plan. A proposal that
 fails is not kept, and is counted by the reason's name.
 """
