@@ -205,3 +205,27 @@ def test_messages_from_other_systems_are_ignored() -> None:
     req = rx.parse_buffer(other.mission_request_int_encode(255, 190, 0, 0).pack(other))[0]
     assert t.handle(req, 0.01) == []
     assert t.highest_requested == -1
+
+
+def test_ardupilot_nacks_a_crossed_resend_and_the_upload_goes_on() -> None:
+    """ArduPilot answers an item it did not ask for with INVALID_SEQUENCE and keeps
+    waiting for the one it asked for (measured on SITL under load: our resend of item k
+    crossed its request for k + 1). Lost requests make the client resend; the upload must
+    take those NACKs as "not that one" and finish."""
+    faults = Faults(lose_requests=0.3, seed=7)
+    wire = Wire(MockAutopilot(MockConfig(persona=Persona.ardupilot(), faults=faults)))
+    items = mission(20)
+    sysid = wire.mock.config.sysid
+    transfer = UploadTransfer(to_wire(items, Autopilot.ARDUPILOT), wire.gcs, sysid, 1)
+    wire.run(transfer)
+    assert wire.mock.stats["out_of_sequence"] > 0  # the NACKs really came
+    assert transfer.out_of_sequence == wire.mock.stats["out_of_sequence"]
+    _, got = download(wire)
+    assert compare_missions(items, list(got)) == []
+
+
+def test_invalid_sequence_before_any_request_still_ends_the_upload() -> None:
+    wire = Wire(MockAutopilot(MockConfig(faults=Faults(nack=M.MAV_MISSION_INVALID_SEQUENCE))))
+    with pytest.raises(MissionNackError) as info:
+        upload(wire, mission(3))
+    assert info.value.result_name == "MAV_MISSION_INVALID_SEQUENCE"

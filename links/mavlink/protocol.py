@@ -29,7 +29,11 @@ starts (:meth:`Timeouts.deadline_for`): a vehicle that keeps asking for item 0, 
 cycles 0, 1, 0, 1, resets no timer that could keep it going. An item asked for more
 than ``item_resends`` times over fails the upload at once, and a read-back whose count
 exceeds ``max_items`` fails before any item is asked for. A ``MISSION_ACK`` other than
-``MAV_MISSION_ACCEPTED`` fails it with :class:`~links.mavlink.errors.MissionNackError`.
+``MAV_MISSION_ACCEPTED`` fails it with :class:`~links.mavlink.errors.MissionNackError`,
+but for ``MAV_MISSION_INVALID_SEQUENCE`` during an upload: ArduPilot sends it for an item
+it did not ask for (our resend crossed its next request) and goes on waiting for the item
+it asked for (re-asking about once a second), so the upload counts it, takes it as a
+sign of life (the retry count starts again) and goes on, up to a cap and its deadline.
 Legacy ``MISSION_REQUEST`` is answered with ``MISSION_ITEM_INT``, as the protocol asks.
 """
 
@@ -194,6 +198,13 @@ class UploadTransfer(_Transfer):
         self.highest_requested = -1
         self.sent_times = [0] * len(self.items)
         self.result: tuple[MissionItem, ...] = ()
+        self.out_of_sequence = 0  # INVALID_SEQUENCE NACKs taken as "not that one"
+
+    def _final_nack(self) -> bool:
+        """An INVALID_SEQUENCE NACK ends the upload only when the vehicle never asked for
+        an item, or has NACKed more items than the resend cap allows over the mission."""
+        cap = (self.timeouts.item_resends + 1) * max(len(self.items), 1)
+        return self.highest_requested < 0 or self.out_of_sequence >= cap
 
     def _progress_text(self) -> str:
         return f"{self.highest_requested + 1} of {len(self.items)} items asked for"
@@ -239,6 +250,12 @@ class UploadTransfer(_Transfer):
             waiting = "MISSION_ACK" if last else f"MISSION_REQUEST for item {seq + 1}"
             return self._send(item, now, waiting, self.timeouts.item_s)
         if kind == "MISSION_ACK":
+            if int(msg.type) == _M.MAV_MISSION_INVALID_SEQUENCE and not self._final_nack():
+                # ArduPilot's answer to an item it did not ask for (our resend crossed its
+                # next request); it goes on waiting for the one it asked for: not the end
+                self.out_of_sequence += 1
+                self._retries_left = self.timeouts.retries  # it is alive: wait for its re-ask
+                return []
             if int(msg.type) != _M.MAV_MISSION_ACCEPTED:
                 return self._nack(msg)
             if self.items and self.highest_requested < 0:

@@ -28,6 +28,9 @@ class Persona:
         keeps_nav_yaw: keeps (and flies) the yaw, param4, of navigation items; when
             false they read back 0 and a command without a position reads back in
             ``MAV_FRAME_GLOBAL``, as ArduPilot does.
+        nacks_out_of_sequence: answers an uploaded item it did not ask for with
+            ``MISSION_ACK(MAV_MISSION_INVALID_SEQUENCE)`` and goes on waiting for the one it
+            asked for, as ArduPilot does; otherwise it asks again for the one it needs.
     """
 
     autopilot: Autopilot
@@ -38,12 +41,24 @@ class Persona:
     idle_cancel_s: float
     z_quantum_m: float
     keeps_nav_yaw: bool = True
+    nacks_out_of_sequence: bool = False
 
     @classmethod
     def ardupilot(cls) -> Persona:
         """Legacy requests, home at seq 0, plain frames and centimetres on read-back,
-        re-asks after 1 s, cancels after 8 s idle, drops the yaw of navigation items."""
-        return cls(Autopilot.ARDUPILOT, True, True, True, 1.0, 8.0, 0.01, keeps_nav_yaw=False)
+        re-asks after 1 s, cancels after 8 s idle, drops the yaw of navigation items, NACKs
+        an item it did not ask for (INVALID_SEQUENCE) without ending the upload."""
+        return cls(
+            Autopilot.ARDUPILOT,
+            True,
+            True,
+            True,
+            1.0,
+            8.0,
+            0.01,
+            keeps_nav_yaw=False,
+            nacks_out_of_sequence=True,
+        )
 
     @classmethod
     def px4(cls) -> Persona:

@@ -58,7 +58,8 @@ class MissionServer:
         mission: the items as stored (ArduPilot: home first).
         current: the item being flown (MISSION_CURRENT).
         upload: the upload in progress, if any.
-        stats: faults that happened (``requests_lost``, ``items_lost``) and re-requests.
+        stats: faults that happened (``requests_lost``, ``items_lost``), re-requests and
+            items NACKed as out of sequence.
     """
 
     def __init__(
@@ -77,7 +78,7 @@ class MissionServer:
         self.last_completed: tuple[Gcs, int, int] | None = None
         self.uploads_completed = 0
         self.hang_up: str | None = None
-        self.stats = {"requests_lost": 0, "items_lost": 0, "rerequests": 0}
+        self.stats = {"requests_lost": 0, "items_lost": 0, "rerequests": 0, "out_of_sequence": 0}
 
     # -- the mission ----------------------------------------------------------------------
     def _initial_mission(self) -> list[MissionItem]:
@@ -222,8 +223,12 @@ class MissionServer:
             return
         up.last_activity = now
         seq = int(msg.seq)
-        if seq != up.expected:
-            self._request(up, now)  # duplicate or out of order: ask for the one we need
+        if seq != up.expected:  # a duplicate or out of order
+            if self.persona.nacks_out_of_sequence:
+                self.stats["out_of_sequence"] += 1
+                self._ack(gcs, _M.MAV_MISSION_INVALID_SEQUENCE, up.mission_type, now)
+            else:
+                self._request(up, now)  # ask for the one we need
             return
         item = MissionItem.from_message(msg)
         if self.persona.home_at_seq0 and seq == 0:
