@@ -1,6 +1,6 @@
 """DSSPA benchmark: the figures of issue 9, printed as Markdown tables, in one run.
 
-    .venv/bin/python benchmarks/dsspa.py [--sections optimum noise scale compare]
+    .venv/bin/python benchmarks/dsspa.py [--sections optimum noise scale compare reduced]
         [--sizes 19 100 1000 10000] [--compare-sizes 19 100 1000] [--random 24]
         [--profile N]
 
@@ -22,6 +22,12 @@ Sections (each a table; see docs/benchmarks.md for what was measured and how to 
   plus one local evaluation per vehicle and round, all in units of one global-cost
   evaluation (N sensors); per vehicle and in total; wall time.
 
+- ``reduced`` (not in the default run): the re-plan after members are lost, every shipped
+  scenario without each one of its UAVs and two pairs (``tests/lostmembers.py``), both
+  objectives, link loss 0 and 0.3, warnings as errors: committed or not, the plan's
+  network GDOP and cost over the reduced problem's reference, rounds, wall time per
+  scenario (``tests/test_dsspa_reduced.py`` runs a seeded sample of these cases).
+
 A script that prints figures, not a timed test.
 """
 
@@ -41,6 +47,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
+from lostmembers import all_cases, run_case
 from randomlayers import random_scenario
 from synthetic import SCENARIOS, scenario_for
 
@@ -295,6 +302,57 @@ def _compare_dsspa(sc, problem, n: int, goal: float) -> None:
     )
 
 
+# --- reduced ------------------------------------------------------------------------------
+
+
+def section_reduced() -> None:
+    print("\n## The re-plan after members are lost (every single UAV, two pairs)\n")
+    _table(
+        [
+            "scenario",
+            "objective",
+            "loss",
+            "cases",
+            "committed",
+            "GDOP / reference (worst)",
+            "cost / reference (worst)",
+            "rounds",
+            "wall (s)",
+        ]
+    )
+    groups: dict[tuple[str, str, float], list] = {}
+    for case in all_cases():
+        groups.setdefault((case.scenario, case.objective, case.loss), []).append(case)
+    failures = []
+    for (name, objective, loss), cases in groups.items():
+        t0 = time.perf_counter()
+        outs = []
+        for case in cases:
+            try:
+                outs.append(run_case(case))
+            except Exception as exc:  # a crash or a RuntimeWarning: counted, named below
+                failures.append(f"{case.id}: {type(exc).__name__}: {exc}")
+        ok = [o for o in outs if o.committed]
+        worst_g = max((o.gdop_ratio for o in ok), default=math.inf)
+        worst_c = max((o.cost_ratio for o in ok), default=math.inf)
+        rounds = [o.rounds for o in ok] or [0]
+        _row(
+            [
+                name,
+                objective,
+                loss,
+                len(cases),
+                len(ok),
+                f"{worst_g:.6f}",
+                f"{worst_c:.6f}",
+                f"{min(rounds)}–{max(rounds)}",
+                f"{time.perf_counter() - t0:.1f}",
+            ]
+        )
+    for line in failures:
+        print(f"\n- {line}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sections", nargs="+", default=["optimum", "noise", "scale", "compare"])
@@ -322,6 +380,8 @@ def main(argv: list[str] | None = None) -> int:
         section_scale(args.sizes)
     if "compare" in args.sections:
         section_compare(args.compare_sizes, args.accuracy)
+    if "reduced" in args.sections:
+        section_reduced()
     return 0
 
 

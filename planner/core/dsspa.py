@@ -177,7 +177,8 @@ def fuse(state: NodeState, inbox: Iterable[Message], round: int, *, problem: Pro
 
 def relinearise(fused: Fused, round: int, *, problem: Problem, config: DsspaConfig) -> Fused:
     """A new model at v_i in a refresh round if the copy has drifted more than
-    ``config.refresh`` from the anchor of the node's model (else ``fused`` unchanged)."""
+    ``config.refresh`` from the anchor of the node's model (else ``fused`` unchanged; also
+    when the new model is not finite, :attr:`LocalModel.usable`)."""
     model = fused.state.model
     if (
         model is None
@@ -186,6 +187,8 @@ def relinearise(fused: Fused, round: int, *, problem: Problem, config: DsspaConf
     ):
         return fused
     new = LocalModel.at(problem, fused.state.id, fused.v, scale=config.alpha0)
+    if not new.usable:  # a degenerate point: keep descending with the model it has
+        return fused
     state = replace(fused.state, model=new, refreshed=fused.state.refreshed + 1)
     return replace(fused, state=state)
 

@@ -86,12 +86,22 @@ def check_layer_offsets(offsets_m: np.ndarray, safe_separation_m: float) -> None
             )
 
 
+TWO_UAV_MARGIN = 1e-9
+"""A ring of two UAVs is kept (1 + TWO_UAV_MARGIN) · l/2 wide at least (5e-7 m at l = 1 km):
+at exactly l/2 the two UAVs are antipodal, Δ'(ρ) is infinite and the chain rule of the
+slot Jacobian turns 0·∞ into rounding noise (a gradient of 1e134, or of the wrong sign),
+although the costs are smooth there (:mod:`planner.core.slots`)."""
+
+
 def nonoverlap_bound(n: int, baseline_m: float) -> float:
-    """Smallest ring radius holding ``n`` UAVs a chord l apart: l / (2 sin(π/n)); l/2 for n = 1."""
+    """Smallest ring radius holding ``n`` UAVs a chord l apart: l / (2 sin(π/n)); l/2 for
+    n = 1 and (1 + :data:`TWO_UAV_MARGIN`) l/2 for n = 2."""
     if n < 1:
         raise GeometryError("a layer needs at least one UAV")
-    if n <= 2:
+    if n == 1:
         return baseline_m / 2.0
+    if n == 2:
+        return (1.0 + TWO_UAV_MARGIN) * baseline_m / 2.0
     return baseline_m / (2.0 * math.sin(math.pi / n))
 
 
@@ -272,10 +282,14 @@ def wrap_angle(a: np.ndarray | float) -> np.ndarray:
     """Wrap angles to [−π, π]: a − 2π·rint(a / 2π), elementwise (vectorised; an angle in
     [−π, π] is returned unchanged, so wrapping twice changes nothing)."""
     a = np.asarray(a, float)
-    return a - _TWO_PI * np.rint(a / _TWO_PI)
+    out = a - _TWO_PI * np.rint(a / _TWO_PI)
+    if np.any(np.abs(out) > _WRAPPED):  # |a| ≳ 2⁵³: rint(a/2π)·2π is no longer exact
+        out = np.where(np.abs(out) > _WRAPPED, np.remainder(a + math.pi, _TWO_PI) - math.pi, out)
+    return out
 
 
 _TWO_PI = 2.0 * math.pi
+_WRAPPED = math.pi * (1.0 + 1e-12)
 
 
 @dataclass(frozen=True)

@@ -48,18 +48,35 @@ def unwrap_shares(dz: np.ndarray, dy: np.ndarray, ref: np.ndarray) -> np.ndarray
     return dz
 
 
+def step_lengths(ratio: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """The relative length of a step ``(..., n)`` from ``ratio``: max_q max(|dρ_q|, ρ_q |dφ_q|)
+    / ρ_q, ρ_q the radius before the step (a UAV of layer q moves ρ_q |dφ_q| metres by the
+    rotation). Unlike :func:`distances` of the two points this is linear in the step (no
+    larger radius in the denominator, no wrap of the rotation: a step of 2π + ε is not
+    short), so scaling the step by ``trust / length`` makes its length ``trust``."""
+    rho = np.abs(np.asarray(ratio, float)[..., 0::2])
+    d = np.abs(np.asarray(step, float))
+    return np.maximum(d[..., 0::2] / rho, d[..., 1::2]).max(axis=-1)
+
+
 def descend(
     z: np.ndarray, y: np.ndarray, step: np.ndarray, c: ConstraintSet, trust: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """The decision mass after a step of its ratio by −``step`` ``(..., n)``: returns
     (mass, ratio).
 
-    The step is shortened to move the ratio by at most ``trust`` (:func:`distances`), then
-    the radii of the ratio are clipped to the box and the mass follows: z ← y · Ω_ρ(z/y − s d).
+    The step is shortened to a length (:func:`step_lengths`) of at most ``trust``: every
+    radius moves by at most ``trust`` ρ_q and every UAV by at most ``trust`` ρ_q metres
+    along its ring; then the radii of the ratio are clipped to the box and the mass
+    follows: z ← y · Ω_ρ(z/y − s d). A step that is not finite (a degenerate model) is not
+    taken: the ratio stays where it is.
     """
     y = np.asarray(y, float)[..., None]
     ratio = z / y
-    far = distances(ratio - step, ratio)
+    step = np.asarray(step, float)
+    finite = np.isfinite(step).all(axis=-1)
+    step = np.where(finite[..., None], step, 0.0)
+    far = step_lengths(ratio, step)
     with np.errstate(divide="ignore", invalid="ignore"):
         shrink = np.where(far > trust, trust / far, 1.0)
     ratio = ratio - shrink[..., None] * step

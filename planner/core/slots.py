@@ -3,6 +3,14 @@
 Slot k of layer q is p_k = C_q + ρ_q (cos a_k e1 + sin a_k e2), a_k = φ_q + kΔ(ρ_q),
 Δ = 2 arcsin(l / 2ρ); ∂p/∂φ = ρ t_k and ∂p/∂ρ = r_k + ρ k Δ'(ρ) t_k (r, t the radial and
 tangential unit vectors). :meth:`SlotGeometry.chain` turns ∂/∂p into ∂/∂x.
+
+A layer of two UAVs has ρ_lo = l/2, where Δ = π and Δ'(ρ) = −(l/ρ²)/sqrt(1 − (l/2ρ)²) is
+infinite: the chain rule there multiplies it by the tangential derivative of the cost,
+which for the ``paper`` units is zero up to rounding (a unit's chord is stationary at
+Δ = π), and a gradient of 1e134 came out of that 0·∞ (the re-plan after a member of a
+three-UAV layer is lost, issue 9's follow-up). ``1 − (l/2ρ)²`` is therefore floored at
+:data:`EDGE`: |Δ'| ≤ 1e6 l/ρ², which only changes anything within 1e-12 (relative) of the
+two-UAV bound.
 """
 
 from __future__ import annotations
@@ -13,6 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.core import formation as fm
+
+EDGE = 1e-12
+"""The least 1 − (l/2ρ)² the slot Jacobian divides by (module doc: the two-UAV bound)."""
 
 
 @dataclass(frozen=True)
@@ -81,7 +92,7 @@ class SlotGeometry:
         if not want_jac:
             return p, None, None
         dstep = np.where(
-            self.multi, -(baseline_m / rho**2) / np.sqrt(np.maximum(1e-300, 1.0 - ratio**2)), 0.0
+            self.multi, -(baseline_m / rho**2) / np.sqrt(np.maximum(EDGE, 1.0 - ratio**2)), 0.0
         )
         tangent = -sa[:, None] * self.e1 + ca[:, None] * self.e2
         j_phi = r[:, None] * tangent
@@ -100,7 +111,7 @@ class SlotGeometry:
             fm.ring_step(float(np.min(rho[:, self.multi])), baseline_m)  # raises
         step = np.where(multi, 2.0 * np.arcsin(ratio), 0.0)
         dstep = np.where(
-            multi, -(baseline_m / rho**2) / np.sqrt(np.maximum(1e-300, 1.0 - ratio**2)), 0.0
+            multi, -(baseline_m / rho**2) / np.sqrt(np.maximum(EDGE, 1.0 - ratio**2)), 0.0
         )
         r = rho[:, self.layer]
         a = phi[:, self.layer] + step[:, self.layer] * self.k
@@ -127,7 +138,7 @@ class SlotGeometry:
             fm.ring_step(float(np.min(rho[multi])), baseline_m)  # raises
         step = np.where(multi, 2.0 * np.arcsin(ratio), 0.0)
         dstep = np.where(
-            multi, -(baseline_m / rho**2) / np.sqrt(np.maximum(1e-300, 1.0 - ratio**2)), 0.0
+            multi, -(baseline_m / rho**2) / np.sqrt(np.maximum(EDGE, 1.0 - ratio**2)), 0.0
         )
         kk = self.k[cols]
         a = phi + step * kk

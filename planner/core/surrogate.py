@@ -60,6 +60,24 @@ class NodeModel:
     own_curvature: np.ndarray
 
 
+def _wrapped(x: np.ndarray) -> np.ndarray:
+    """x with its rotations wrapped (a copy): the model's points are wrapped, so that the
+    differences' steps ±1e-4 rad are not lost to the rounding of a large angle."""
+    out = np.array(x, float)
+    out[..., 1::2] = wrap_angle(out[..., 1::2])
+    return out
+
+
+def finite(model: NetworkModel) -> bool:
+    """Whether every number of the network's model is finite (a degenerate point, or a
+    copy gone astray, gives NaN or inf; :func:`descent_matrix` and
+    :func:`planner.core.dsspa.relinearise` then fall back)."""
+    return all(
+        bool(np.isfinite(a).all())
+        for a in (model.fisher, model.fisher_jac, model.gradient, model.hessian)
+    ) and bool(np.isfinite(model.local_curvature).all())
+
+
 def _steps(problem: Problem, x: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Central-difference steps of each node's (ρ_q, φ_q) ``(M, 2)``."""
     return np.stack([_H_REL * x[2 * q], np.full(len(q), _H_REL)], axis=1)
@@ -88,7 +106,7 @@ def node_model(
     """The linearisation of the nodes with slot ``rows`` at x_s (true target), given the
     total F₀ packed ``(6,)`` and its Jacobian D ``(6, n)``."""
     rows = np.asarray(rows, dtype=int)
-    x_s = np.asarray(x_s, float)
+    x_s = _wrapped(x_s)
     m, n = len(rows), problem.dim
     q = problem.geometry.layer[rows]
     idx = np.arange(m)
@@ -145,7 +163,7 @@ def network_model(problem: Problem, x_s: np.ndarray) -> NetworkModel:
     rows = terms.rows_of(problem, ids)
     m, n = len(rows), problem.dim
     t = np.tile(problem.formation.target_enu_m, (m, 1))
-    x_s = np.asarray(x_s, float)
+    x_s = _wrapped(x_s)
     f_own = terms.own_information(problem, rows, np.tile(x_s, (m, 1)), t)
     fisher0 = f_own.sum(axis=0)
     q = problem.geometry.layer[rows]
@@ -193,8 +211,14 @@ def descent_matrix(
     bound by a gradient pointing out, which the box clips anyway);
     S = α (P/N)^½ (I − V Vᵀ) (P/N)^½, V the eigenvectors of K_FF whose eigenvalue is
     below ``FLAT`` times the largest of K.
+
+    A model that is not finite (:func:`finite`), or whose K has no eigen-decomposition,
+    gives the safe step S = 0 (the copies stay; P = 0, α = scale): a node never crashes
+    on a degenerate model.
     """
     x0 = np.asarray(x0, float)
+    if not (finite(model) and np.isfinite(x0).all()):
+        return _standstill(problem, scale)
     metric = np.ones(problem.dim)
     metric[1::2] = x0[0::2] ** 2
     g = model.gradient
@@ -213,8 +237,13 @@ def descent_matrix(
     root = np.sqrt(p / n)
     free = ~held(problem, x0, g)
     k_all = root[:, None] * hess * root[None, :]
-    top = float(np.max(np.abs(np.linalg.eigvalsh(k_all))))
-    lam, vec = np.linalg.eigh(k_all[np.ix_(free, free)])
+    if not np.isfinite(k_all).all():
+        return _standstill(problem, scale)
+    try:
+        top = float(np.max(np.abs(np.linalg.eigvalsh(k_all))))
+        lam, vec = np.linalg.eigh(k_all[np.ix_(free, free)])
+    except np.linalg.LinAlgError:
+        return _standstill(problem, scale)
     curved = np.abs(lam) > FLAT * top
     big = float(lam[-1]) if len(lam) else 0.0
     alpha = scale / big if curved.any() and big > 0.0 and math.isfinite(big) else scale
@@ -222,6 +251,11 @@ def descent_matrix(
     flat = vec[:, ~curved]
     keep[np.ix_(free, free)] -= flat @ flat.T
     return p, alpha, alpha * root[:, None] * keep * root[None, :]
+
+
+def _standstill(problem: Problem, scale: float) -> tuple[np.ndarray, float, np.ndarray]:
+    """:func:`descent_matrix`'s fallback on a degenerate model: (P = 0, scale, S = 0)."""
+    return np.zeros(problem.dim), float(scale), np.zeros((problem.dim, problem.dim))
 
 
 @dataclass(frozen=True)
@@ -244,11 +278,24 @@ class LocalModel:
     @staticmethod
     def at(problem: Problem, node_id: int, x: np.ndarray, *, scale: float) -> LocalModel:
         """The model of node ``node_id`` made at x (O(N): the whole network's sums)."""
-        x = np.asarray(x, float)
+        x = _wrapped(x)
         net = network_model(problem, x)
         _, _, step = descent_matrix(problem, x, net, scale=scale)
         rows = np.array([problem.owner_row[node_id]])
         return LocalModel(x, net, step, node_model(problem, rows, x, net.fisher, net.fisher_jac))
+
+    @property
+    def usable(self) -> bool:
+        """Whether the model is finite throughout (else a node keeps the one it has)."""
+        own = self.own
+        return (
+            finite(self.network)
+            and bool(np.isfinite(self.step).all())
+            and all(
+                bool(np.isfinite(a).all())
+                for a in (own.fisher, own.fisher_jac, own.grad, own.grad_jac, own.own_curvature)
+            )
+        )
 
     def offset(self, v: np.ndarray) -> np.ndarray:
         """v − anchor, rotations wrapped."""

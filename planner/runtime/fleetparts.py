@@ -192,6 +192,8 @@ class Models:
         for k in np.flatnonzero(alive & (distances(v, anchors) > config.refresh)):
             uid = _uid(self.problem, int(self.rows[k]))
             new = LocalModel.at(self.problem, uid, v[k], scale=config.alpha0)
+            if not new.usable:  # as dsspa.relinearise: keep the model it has
+                continue
             self.groups.append((new.anchor, new.network, new.step))
             self.group[k] = len(self.groups) - 1
             own = self.own
