@@ -40,7 +40,7 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"
 SCENARIO = load_scenario(SCENARIOS / "altitude-exp2.toml")
 KEY = bytes.fromhex("5a" * 32)
 IDS = tuple(sorted(SCENARIO.uav_ids))
-VICTIM = 6  # (without UAV 8 or 9 the 8-UAV problem hits a NaN in core/surrogate.py)
+VICTIM = 9  # the UAV 9
 COMPROMISED = 3
 OPTIONS = {"key": KEY, "round_period_s": 0.05, "peer_timeout_s": 1.5, "round_timeout_s": 2.0}
 
