@@ -335,13 +335,18 @@ def test_round_pacing_sets_the_round_rate_and_never_changes_the_plan(tmp_path):
         form.run(until=lambda f: f.all_phase("committed"))
         runs[paced] = form
     expected = run_scenario(scenario, link_loss=0.1, record=False).result.x
+    # the nodes open their buses in worker threads, so which of them sees all the others
+    # at its first look (and which one poll later) is up to the threads; once the last
+    # has joined, unpaced rounds take no (virtual) time at all
+    all_joined = max(runs[0.0].status(uid).joined_s for uid in scenario.uav_ids)
     for uid in scenario.uav_ids:
         fast, slow = runs[0.0].status(uid), runs[period].status(uid)
         assert _x(runs[0.0].plan(uid)) == _x(runs[period].plan(uid)) == _as_floats(expected)
-        assert fast.committed_s == fast.joined_s  # unpaced: no (virtual) time passes
+        assert fast.committed_s == all_joined  # unpaced: no (virtual) time passes
         rounds = slow.round  # rounds this node stepped, each at least one period long
-        elapsed = slow.committed_s - slow.joined_s
-        assert (slow.commit_round - 1) * period <= elapsed <= rounds * period + 1e-9, uid
+        slow_joined = max(runs[period].status(j).joined_s for j in scenario.uav_ids)
+        assert slow.committed_s - slow.joined_s >= (slow.commit_round - 1) * period, uid
+        assert slow.committed_s - slow_joined <= rounds * period + 1e-9, uid
 
 
 def _mock(uid: int, scenario: Scenario, **faults: object) -> MockConfig:
