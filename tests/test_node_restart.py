@@ -1,7 +1,7 @@
 """A node restarted after its commit, in process (memory mesh, mock vehicles, virtual
 time): it finds its stored plan, reads the vehicle's mission back, and leaves a flying
 mission that is the plan's alone (no upload, status verified, exit 0); a vehicle whose
-mission is not the plan's makes it plan anew."""
+mission is not the plan's gets the plan's mission again."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from inprocess import Formation
 
 from links.mavlink.mock.config import MockConfig, Persona
 from planner.core.frames import enu_to_geodetic
-from planner.runtime.node import EXIT_FAILED, EXIT_OK
+from planner.runtime.node import EXIT_OK
 from planner.scenario import Scenario, load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"
@@ -69,9 +69,11 @@ def test_a_restarted_node_leaves_the_flying_mission_alone(tmp_path) -> None:
     assert again.nodes[uid].plan.uav(uid) == first.nodes[uid].plan.uav(uid)
 
 
-def test_a_vehicle_holding_another_mission_makes_the_restarted_node_plan_anew(
+def test_a_vehicle_holding_another_mission_gets_the_stored_plans_mission_again(
     tmp_path,
 ) -> None:
+    """The stored plan checks out but the vehicle flies something else: the node uploads
+    the plan's mission again and verifies it (no new plan: its peers have committed)."""
     scenario, first = _committed_and_flying(tmp_path)
     uid = scenario.uav_ids[0]
     mock = first.mocks[uid]
@@ -87,7 +89,7 @@ def test_a_vehicle_holding_another_mission_makes_the_restarted_node_plan_anew(
 
     again.run(until=seen)
     st = again.status(uid)
-    # it tried to join a new epoch (its peers are not running here) and uploaded nothing
-    assert "joining" in phases and phases[-1] == "failed" and st.verified is not True
-    assert mock.mission_server.uploads_completed == 1 and mock.mission == changed
-    assert again.exit_codes[uid] == EXIT_FAILED
+    assert "joining" not in phases and phases[-1] == "verified"
+    assert st.verified is True and st.plan_digest == first.status(uid).plan_digest
+    assert mock.mission_server.uploads_completed == 2 and mock.mission != changed
+    assert again.exit_codes[uid] == EXIT_OK

@@ -9,7 +9,12 @@ Protocol (runs inside every DSSPA round, carried by the ``best`` field of each m
    Up to the budget round B only the *leader* (the epoch's smallest member id) may
    propose; after B everybody may. A proposal is fixed once made.
 2. Every node keeps as ``best`` the proposal of the smallest proposer id it has seen (its
-   own or any message's ``best``) and forwards it in every message (flooding).
+   own or any message's ``best``) and forwards it in every message (flooding) — among
+   the proposals that pass its own checks (:mod:`planner.core.validation`: a member
+   proposed it, it is inside the constraint set, separated, and not clearly worse than
+   the node's own iterate). ``best`` is checked again every round until the commit, and
+   a proposal that fails is dropped and counted (``rejected``): a plan claimed to be the
+   leader's is committed at once only if it passes.
 3. A node commits ``best`` at once if it is the leader's; any other proposal once it has
    stayed unchanged for ``hold`` rounds and the node has converged itself (or, if it has
    not, after 3·``hold`` rounds). A node that has heard nobody for more than ``hold``
@@ -32,7 +37,8 @@ The committed plan is the dequantised integers, so it is identical on every node
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -66,6 +72,7 @@ class AgreementState:
         committed: the committed proposal, once committed.
         commit_round: round of the commit.
         conflict: a different ``best`` arrived after the commit (never expected).
+        rejected: proposals refused by the checks, by the name of the failed check.
     """
 
     proposal: Proposal | None = None
@@ -74,6 +81,7 @@ class AgreementState:
     committed: Proposal | None = None
     commit_round: int = -1
     conflict: bool = False
+    rejected: Mapping[str, int] = field(default_factory=dict)
 
 
 def quantise(x: np.ndarray) -> tuple[int, ...]:
@@ -154,6 +162,7 @@ def update(
     converged: bool = True,
     leader: int | None = None,
     isolated: bool = False,
+    check: Callable[[Proposal], str | None] | None = None,
 ) -> AgreementState:
     """One round of the agreement.
 
@@ -171,11 +180,14 @@ def update(
         leader: the proposer whose proposal is committed at once (None: none is).
         isolated: the node has heard nobody for more than ``hold`` rounds; it commits
             nothing then (cut off, it cannot know what the others committed).
+        check: returns why a proposal of another node must not be kept (None: keep it);
+            applied to every distinct proposal heard and, until the commit, to ``best``.
     """
+    heard, best_before, rejected = _checked(state, heard, check)
     proposal = state.proposal
-    if proposal is None and own is not None and state.best is None and not heard:
+    if proposal is None and own is not None and best_before is None and not heard:
         proposal = own
-    candidates = [p for p in (state.best, proposal, *heard) if p is not None]
+    candidates = [p for p in (best_before, proposal, *heard) if p is not None]
     best = min(candidates, key=lambda p: (p.proposer, p.plan)) if candidates else None
     best_since = state.best_since if best == state.best else round
     committed, commit_round, conflict = state.committed, state.commit_round, state.conflict
@@ -189,4 +201,29 @@ def update(
         committed, commit_round = best, round
     if committed is not None and best != committed:
         conflict = True
-    return AgreementState(proposal, best, best_since, committed, commit_round, conflict)
+    return AgreementState(
+        proposal, best, best_since, committed, commit_round, conflict, rejected
+    )
+
+
+def _checked(
+    state: AgreementState,
+    heard: list[Proposal],
+    check: Callable[[Proposal], str | None] | None,
+) -> tuple[list[Proposal], Proposal | None, dict[str, int]]:
+    """The proposals heard that pass ``check``, ``best`` if it still passes, and the
+    counts of refusals (each distinct proposal once a round; none after the commit)."""
+    rejected = dict(state.rejected)
+    best = state.best
+    if check is None or state.committed is not None:
+        return heard, best, rejected
+    verdicts: dict[Proposal, str | None] = {}
+    for p in {*heard, *([best] if best is not None else [])}:
+        if p != state.proposal:
+            verdicts[p] = why = check(p)
+            if why is not None:
+                rejected[why] = rejected.get(why, 0) + 1
+    kept = [p for p in heard if verdicts.get(p) is None]
+    if best is not None and verdicts.get(best) is not None:
+        best = None
+    return kept, best, rejected

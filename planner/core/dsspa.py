@@ -67,6 +67,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from planner.core import agreement as ag
+from planner.core import validation
 from planner.core.message import FISHER_SIZE, Message, Share
 from planner.core.nodestate import (
     DsspaConfig,
@@ -327,6 +328,7 @@ def _agree(
         converged=converged,
         leader=config.leader,
         isolated=round - heard > config.hold_rounds,
+        check=lambda p: validation.check(problem, p, x, config.min_separation_m, converged),
     )
 
 

@@ -8,11 +8,15 @@ are the ones the in-process simulation uses. The body of a ``state`` message is
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
+
 from links.mesh.bus import Bus, MeshConfig
 from planner.assemble import Epoch
 from planner.core import dsspa, graphs
 from planner.core.message import StateMessage
 from planner.runtime.node.options import NodeOptions
+from planner.runtime.node.proposals import ProposalSeals
 from planner.runtime.node.status import NodeStatus
 from planner.runtime.rounds import body_size
 from planner.scenario import Scenario
@@ -42,24 +46,43 @@ class ScheduleLinks:
         return schedule.delivers(sender, receiver, round)
 
 
-def mesh_config(scenario: Scenario, options: NodeOptions, links: ScheduleLinks) -> MeshConfig:
-    """The node's mesh configuration: every UAV a member, its neighbours heard."""
+def mesh_config(
+    scenario: Scenario,
+    options: NodeOptions,
+    links: ScheduleLinks,
+    clock: Callable[[], float] = time.monotonic,
+) -> MeshConfig:
+    """The node's mesh configuration: every UAV a member, its neighbours heard; liveness
+    on the node's clock."""
     me = options.node_id
     return MeshConfig(
         mission=scenario.name,
         node_id=me,
         members=frozenset(scenario.uav_ids),
         key=options.key,
+        identity=options.identity,
+        roster=options.roster,
         link_model=links,
         vector_from=frozenset(links.schedule.neighbours(me)),
         filter_kinds=LISTENED_KINDS,
+        clock=clock,
     )
 
 
 def publish_state(
-    bus: Bus, status: NodeStatus, epoch: Epoch, msg: dsspa.Message, *, final: bool = False
+    bus: Bus,
+    status: NodeStatus,
+    epoch: Epoch,
+    msg: dsspa.Message,
+    *,
+    final: bool = False,
+    seals: ProposalSeals | None = None,
 ) -> None:
-    """Send a round's message in its epoch, and count it."""
-    env = bus.publish("state", msg.round, StateMessage(msg, epoch.members, final).to_body())
+    """Send a round's message in its epoch (its proposal signed, with ``seals``), and
+    count it."""
+    body = StateMessage(msg, epoch.members, final).to_body()
+    if seals is not None:
+        body = seals.seal(body, epoch.members)
+    env = bus.publish("state", msg.round, body, epoch=epoch.number)
     status.messages_sent += 1
     status.bytes_sent += body_size(env.body)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import signal
 import time
 from collections.abc import Callable
@@ -32,9 +33,11 @@ from planner.runtime.node.logs import listening_endpoints
 from planner.runtime.node.membership import Membership, join
 from planner.runtime.node.mesh import ScheduleLinks, mesh_config
 from planner.runtime.node.options import NodeOptions
+from planner.runtime.node.rejoin import Formation, RejoinError, judge_beats
+from planner.runtime.node.restart import Restarts
 from planner.runtime.node.status import NodeStatus, StatusPublisher
 from planner.runtime.node.systemd import Notifier
-from planner.runtime.node.vehicle import VehicleAdapter, resume_check, start_positions
+from planner.runtime.node.vehicle import VehicleAdapter, start_positions
 from planner.scenario import Scenario
 
 log = logging.getLogger("parallax.node")
@@ -44,10 +47,13 @@ EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 """Bad input (scenario, configuration, option): set by the command line."""
 EXIT_CANNOT_REJOIN = 3
-"""Reserved for a node restarted after the commit that cannot rejoin its formation."""
+"""A restarted node that cannot rejoin its formation (it re-planned or committed without
+it); a service manager should not restart it (systemd: ``RestartPreventExitStatus=3``)."""
+REJECT_LOG_PERIOD_S = 10.0
+"""Least time between two log lines summarising refused messages."""
 
 
-class Node:
+class Node(Restarts):
     """One UAV's planner: owns the bus, the vehicle link and the planning state.
 
     Args:
@@ -91,10 +97,13 @@ class Node:
         self.plan: Plan | None = None
         self._stop = asyncio.Event()
         self._publisher = StatusPublisher(self.status, options.status_period_s)
+        self._rejects_logged: dict[str, int] = {}
+        self._rejects_logged_at = -math.inf
         self._start_enu: list[float] | None = None
         self._ready: Epoch | None = None  # epoch 0, built while the others join
         self.notifier = notifier if notifier is not None else Notifier()
         self._notified_phase = ""
+        self._cannot_rejoin = False
 
     # -- public --------------------------------------------------------------------
 
@@ -125,6 +134,8 @@ class Node:
         ok = self.status.error is None and self.status.committed
         if self.vehicle_expected:
             ok = ok and bool(self.status.verified)
+        if self._cannot_rejoin:
+            return EXIT_CANNOT_REJOIN
         return EXIT_OK if ok else EXIT_FAILED
 
     # -- life ----------------------------------------------------------------------
@@ -133,6 +144,7 @@ class Node:
         try:
             await self._life_steps()
         except (PlannerError, MeshError) as exc:
+            self._cannot_rejoin = isinstance(exc, RejoinError)
             self._fail(str(exc))
         except Exception as exc:  # a bug: report it, keep the process alive for status
             log.exception("node %d failed", self.me)
@@ -177,40 +189,19 @@ class Node:
         self.status.phase = "connecting"
         return await self.vehicle.connect()
 
-    async def _resume(self) -> bool:
-        """A node restarted after its commit: if the vehicle flies the stored plan's
-        mission, leave it alone (no upload), report the plan as verified and keep
-        reporting; True then. False (plan anew) without a vehicle, without a stored
-        plan, or when the vehicle's mission is not the stored plan's."""
-        if self.vehicle is None:
-            return False
-        found = await resume_check(self.vehicle, self.options.state_dir, self.scenario.name)
-        if found is None:
-            return False
-        path, plan = found
-        self.plan, self.plan_path = plan, path
-        st = self.status
-        st.committed = st.verified = True
-        st.converged = True
-        st.x = None if plan.x is None else list(plan.x)
-        st.epoch = plan.commit.epoch if plan.commit is not None else 0
-        st.plan_digest = plan.commit.plan_digest if plan.commit is not None else None
-        st.phase = "verified"
-        await self._open_mesh()
-        return True
-
     async def _open_mesh(self) -> tuple[MeshConfig, ScheduleLinks]:
         schedule = build_schedule(
             self.scenario, seed=self.options.seed, drop_probability=self.options.link_loss
         )
         links = ScheduleLinks(schedule)
-        config = mesh_config(self.scenario, self.options, links)
+        config = mesh_config(self.scenario, self.options, links, self._clock)
         self.bus = bus = await asyncio.to_thread(self._bus_factory, config)
         bus.set_info(self._info())
         self._log_endpoints()
         others = len(config.members) - 1
         joining = self.status.phase == "joining"
-        self.notifier.ready(f"joining: waiting for {others} members" if joining else "verified")
+        waiting = f"joining: waiting for {others} members"
+        self.notifier.ready(waiting if joining else self.status.phase)
         return config, links
 
     async def _join(self) -> bool:
@@ -229,7 +220,17 @@ class Node:
             stop=self._stop,
         )
         peers = config.members - {self.me}
-        if not await join(bus, peers, self.options.join_timeout_s, self._clock, self._stop):
+        seen: list[Formation] = []
+
+        def restarted() -> bool:  # a majority is past joining: this node started again
+            f = judge_beats(bus.latest("beat"), self.scenario, self.me)
+            seen[:] = [f] if f.kind != "fresh" else []
+            return bool(seen)
+
+        timeout = self.options.join_timeout_s
+        if not await join(bus, peers, timeout, self._clock, self._stop, interrupt=restarted):
+            if seen:
+                await self._rejoin(seen[0])
             return False
         self.status.joined_s = self._clock()
         log.info("UAV %d: all %d members joined", self.me, len(config.members))
@@ -243,7 +244,8 @@ class Node:
         """
         assert self.runner is not None
         while not self._stop.is_set():
-            epoch, self._ready = self._build_epoch(current), None
+            # built off the loop: heartbeats go on meanwhile
+            epoch, self._ready = await asyncio.to_thread(self._build_epoch, current), None
             outcome = await self.runner.run(epoch)
             if outcome is Outcome.COMMITTED:
                 return epoch
@@ -263,9 +265,20 @@ class Node:
         )
 
     async def _commit_and_upload(self, epoch: Epoch) -> None:
-        assert self.runner is not None and self.runner.commit_state is not None
-        committed = self.runner.commit_state.agreement.committed
-        assert committed is not None
+        """Store the epoch's committed plan and upload it; nothing if the node is
+        stopping or the epoch is not the current one (a SIGTERM never stores or uploads
+        the plan of an abandoned epoch)."""
+        runner = self.runner
+        state = None if runner is None else runner.commit_state
+        committed = None if state is None else state.agreement.committed
+        if (
+            self._stop.is_set()
+            or committed is None
+            or epoch.number != self.membership.epoch_number
+            or epoch.members != self.membership.members
+        ):
+            log.info("UAV %d: stopping; no plan stored", self.me)
+            return
         plan = build_plan(
             epoch.problem,
             committed.x(),
@@ -278,19 +291,12 @@ class Node:
         )
         self.plan = plan
         self.plan_path = store_plan(self.options.state_dir, self.scenario.name, self.me, plan)
+        self._session(plan, uploaded=False)
         log.info("UAV %d: plan stored in %s", self.me, self.plan_path)
         if self.vehicle is None:
             self.status.phase = "committed"
             return
-        self.status.phase = "uploading"
-        try:
-            items = await self.vehicle.upload(plan)
-        except PlannerError:
-            self.status.verified = False
-            raise
-        self.status.verified = True
-        self.status.phase = "verified"
-        log.info("UAV %d: %d mission items uploaded and verified", self.me, items)
+        await self._upload(plan)
 
     # -- reporting -------------------------------------------------------------------
 
@@ -337,6 +343,7 @@ class Node:
         st = self.status
         if self.runner is not None:
             st.rejected = self.runner.rejections()
+            self._summarise_rejects(st.rejected)
             cost = self.runner.global_cost()
             if cost is not None:
                 st.global_cost = cost
@@ -348,6 +355,22 @@ class Node:
             "accepted": inbox.accepted,
         }
         return bus
+
+    def _summarise_rejects(self, counts: dict[str, int]) -> None:
+        """One log line, at most every :data:`REJECT_LOG_PERIOD_S`, with what was refused
+        since the last one (never a line per message)."""
+        now = self._clock()
+        if now - self._rejects_logged_at < REJECT_LOG_PERIOD_S:
+            return
+        new = {
+            k: v - self._rejects_logged.get(k, 0)
+            for k, v in counts.items()
+            if k != "dropped_by_link_model" and v > self._rejects_logged.get(k, 0)
+        }
+        if new:
+            log.warning("UAV %d: refused since the last summary: %s", self.me, new)
+            self._rejects_logged = dict(counts)
+            self._rejects_logged_at = now
 
     # -- signals and closing -----------------------------------------------------------
 
