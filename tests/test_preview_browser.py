@@ -176,6 +176,20 @@ def _start(*args: str) -> Lines:
 SERVING = r"serving the preview on (http://127\.0\.0\.1:\d+/)"
 
 
+def _chart_rounds(browser, nodes: int, limit_s: float) -> dict[int, set[int]]:
+    """The rounds in the page's charts per node, once every node's run from round 1 is
+    there (the preview asks each node for its info every few seconds), or at the limit."""
+    end = time.monotonic() + limit_s
+    while True:
+        seen: dict[int, set[int]] = {}
+        for uid, t in browser.execute_script("return Charts.rows.map(r => [r[0], r[1]])"):
+            seen.setdefault(uid, set()).add(t)
+        full = len(seen) == nodes and all(r == set(range(1, max(r) + 1)) for r in seen.values())
+        if full or time.monotonic() > end:
+            return seen
+        time.sleep(0.5)
+
+
 def test_the_page_follows_a_running_formation_until_every_uav_is_verified(browser, tmp_path):
     scenario = str(SCENARIOS / "altitude-exp1.toml")
     workdir = tmp_path / "run"
@@ -221,8 +235,12 @@ def test_the_page_follows_a_running_formation_until_every_uav_is_verified(browse
         with urllib.request.urlopen(url.group(1) + "download/uav3.plan", timeout=10) as r:
             qgc = json.loads(r.read())
         assert qgc["fileType"] == "Plan" and len(qgc["mission"]["items"]) == 3
-        # the consensus charts received the rounds the ground station saw
-        assert browser.execute_script("return Charts.rows.length") > 0
+        # the consensus charts have every round of every node, also those before the
+        # preview attached (the nodes' info answers carry them)
+        seen = _chart_rounds(browser, 6, 30.0)
+        assert sorted(seen) == [1, 2, 3, 4, 5, 6]
+        for uid, rounds in seen.items():
+            assert rounds == set(range(1, max(rounds) + 1)), (uid, sorted(rounds))
         browser.save_screenshot(str(_screenshot_dir(tmp_path) / "preview-page-live.png"))
     finally:
         if preview is not None:

@@ -64,6 +64,7 @@ def fetch_plan(obs: Observer, timeout: float = 5.0) -> tuple[Plan, dict[int, Any
         except MeshError:
             continue
         vehicles[uid] = info.get("vehicle_state")
+        obs.backfill(uid, info)  # the rounds from before the observer attached
         if plan is None and info.get("plan"):
             plan = parse_plan(info["plan"])
     if plan is None:

@@ -8,6 +8,7 @@ line and rows. ``parallax swarm`` and ``parallax preview`` use it.
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 from collections.abc import Callable
@@ -29,6 +30,32 @@ TABLE_HEADER = (
     "disagreement",
     "members",
 )
+
+
+BACKFILL_ROWS = 1024
+"""Most rounds taken from one node's info answer (a node keeps 256)."""
+
+
+def _finite(v: Any) -> float | None:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        return None
+    return float(v)
+
+
+def clean_history(rows: Any) -> list[tuple[int, float | None, float | None, float | None]]:
+    """A node's round history from its info answer, type-checked: (round, local cost,
+    global cost, disagreement) rows; anything malformed is left out."""
+    if not isinstance(rows, list):
+        return []
+    out = []
+    for row in rows[-BACKFILL_ROWS:]:
+        if not isinstance(row, list) or len(row) != 4:
+            continue
+        t = row[0]
+        if isinstance(t, bool) or not isinstance(t, int) or t < 0:
+            continue
+        out.append((t, _finite(row[1]), _finite(row[2]), _finite(row[3])))
+    return out
 
 
 def observer_id(scenario: Scenario) -> int:
@@ -94,6 +121,18 @@ class Observer:
                 n += 1
         self.received += n
         return n
+
+    def backfill(self, uid: int, info: Any) -> int:
+        """Add the rounds of ``uid``'s current epoch that its info answer carries and the
+        history lacks (an observer that attached late); the number added."""
+        if not isinstance(info, dict) or info.get("epoch") != self.statuses.get(uid, {}).get(
+            "epoch"
+        ):
+            return 0
+        have = {row[1] for row in self.history if row[0] == uid}
+        new = [(uid, *row) for row in clean_history(info.get("history")) if row[0] not in have]
+        self.history.extend(new)
+        return len(new)
 
     def count(self, predicate: str) -> int:
         return sum(1 for s in self.statuses.values() if s.get(predicate))

@@ -89,6 +89,8 @@ class MeshFeeder:
                 info = self.observer.bus.get_info(uid, INFO_TIMEOUT_S)
             except MeshError:
                 continue
+            if isinstance(info, dict):
+                self.state.backfill(uid, info)  # the rounds from before we attached
             vehicle = info.get("vehicle_state") if isinstance(info, dict) else None
             if isinstance(vehicle, dict) and isinstance(vehicle.get("position"), dict):
                 self.state.update_position(uid, vehicle["position"])

@@ -13,6 +13,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from planner.runtime.groundstation import clean_history
+
 STATUSES = (
     "joining",
     "planning",
@@ -108,6 +110,7 @@ class _Node:
     seen_s: float
     position: dict[str, float] | None = None  # lat, lon, alt_amsl_m, relative_alt_m
     last_round: int = -2
+    rounds: set[int] = field(default_factory=set)  # of the current epoch, with a row
 
 
 @dataclass
@@ -152,9 +155,12 @@ class LiveState:
                 if len(self._nodes) >= MAX_NODES:
                     return
                 node = self._nodes[uid] = _Node(status, self.clock())
+            if status["epoch"] != node.status["epoch"]:
+                node.rounds = set()
             node.status, node.seen_s = status, self.clock()
             if status["round"] >= 0 and status["round"] != node.last_round:
                 node.last_round = status["round"]
+                node.rounds.add(status["round"])
                 self._append(
                     [
                         uid,
@@ -164,6 +170,19 @@ class LiveState:
                         status["disagreement"],
                     ]
                 )
+
+    def backfill(self, uid: int, info: Mapping[str, Any]) -> int:
+        """The rounds of node ``uid``'s current epoch from its info answer that the page
+        lacks (it attached late): appended as history rows; the number added."""
+        with self._lock:
+            node = self._nodes.get(uid)
+            if node is None or info.get("epoch") != node.status["epoch"]:
+                return 0
+            fresh = [r for r in clean_history(info.get("history")) if r[0] not in node.rounds]
+            for t, local, glob, dis in fresh:
+                node.rounds.add(t)
+                self._append([uid, t, local, glob, dis])
+            return len(fresh)
 
     def update_position(self, uid: int, position: Mapping[str, Any]) -> None:
         """A vehicle's position (degrees, metres AMSL; ``relative_alt_m`` above home)."""

@@ -170,6 +170,7 @@ class EpochRunner:
         st.phase = "planning"
         st.epoch = epoch.number
         st.members = list(epoch.members)
+        st.history.clear()  # the rounds of another problem
         if st.committed:  # a member was lost after this node had committed
             st.forget_commit()
         log.info("UAV %d: epoch %d with members %s", me, epoch.number, list(epoch.members))
@@ -301,6 +302,7 @@ class EpochRunner:
         self.last_x = (state.x, dsspa.node_target(state))
         st.disagreement = state.disagreement
         st.converged = state.converged
+        st.record_round()
         st.rejected = self.rejections()
         committed = state.agreement.committed
         if committed is not None and not st.committed:

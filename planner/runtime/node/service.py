@@ -332,6 +332,8 @@ class Node(Restarts):
             "vehicle": self.options.vehicle,
             "backend": self.options.backend,
             "objective": self.options.objective or self.scenario.objective.name,
+            "epoch": self.status.epoch,
+            "history": self.status.history_rows(),
         }
 
     def _refresh_status(self) -> Bus | None:
@@ -347,6 +349,7 @@ class Node(Restarts):
             cost = self.runner.global_cost()
             if cost is not None:
                 st.global_cost = cost
+                st.record_global_cost(cost)
         inbox = bus.stats().inbox
         st.received = {
             "messages": inbox.messages_received,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -15,6 +16,18 @@ from planner.runtime.node.timing import pause
 
 FINISHED_PHASES = ("committed", "uploading", "verified", "stopped")
 """Phases of a node that has left its rounds."""
+HISTORY_ROUNDS = 256
+"""Rounds of the current epoch a node keeps for a ground station that attaches late
+(round, local cost, global cost, disagreement): its info answer carries them, well under
+the mesh's message cap."""
+
+
+def _fin(v: float | None) -> float | None:
+    return None if v is None or not math.isfinite(v) else float(v)
+
+
+def _rounds() -> deque[list[Any]]:
+    return deque(maxlen=HISTORY_ROUNDS)
 
 
 @dataclass
@@ -45,6 +58,20 @@ class NodeStatus:
     messages_sent: int = 0
     bytes_sent: int = 0
     received: dict[str, int] = field(default_factory=dict)
+    history: deque[list[Any]] = field(default_factory=_rounds, repr=False)
+
+    def record_round(self) -> None:
+        """Keep this round's figures (the global cost is added when it is evaluated)."""
+        self.history.append([self.round, _fin(self.local_cost), None, _fin(self.disagreement)])
+
+    def record_global_cost(self, cost: float) -> None:
+        """The global cost just evaluated, on the row of the round it belongs to."""
+        if self.history and self.history[-1][0] == self.round:
+            self.history[-1][2] = _fin(cost)
+
+    def history_rows(self) -> list[list[Any]]:
+        """The current epoch's rounds, oldest first (at most :data:`HISTORY_ROUNDS`)."""
+        return [list(row) for row in self.history]
 
     def body(self) -> dict[str, Any]:
         """A JSON body with finite numbers only (None where unknown)."""
