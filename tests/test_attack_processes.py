@@ -23,13 +23,17 @@ DONE = ("committed", "stopped")
 
 
 def _started(form: NodeFormation) -> bool:
-    return form.wait(
-        lambda o: all(
-            o.statuses.get(i, {}).get("round", -1) >= 3 and not o.statuses[i].get("committed")
-            for i in form.scenario.uav_ids
-        ),
-        120.0,
-    )
+    """Every node heard planning, none committed, one past round 3: the attack lands
+    mid-run (statuses come once a second, so not every node need be seen past 3)."""
+    ids = form.scenario.uav_ids
+
+    def planning(o) -> bool:
+        st = [o.statuses.get(i) for i in ids]
+        if any(s is None or s.get("committed") or s.get("round", -1) < 1 for s in st):
+            return False
+        return max(s.get("round", -1) for s in st) >= 3
+
+    return form.wait(planning, 120.0)
 
 
 def _outsider(form: NodeFormation) -> Outsider:
@@ -75,7 +79,7 @@ def test_floods_of_huge_and_deep_messages_change_nothing(tmp_path):
 def test_a_fake_token_does_not_keep_a_killed_process_in(tmp_path):
     path = SCENARIOS / "paper-exp1.toml"
     victim = 5
-    extra = ["--peer-timeout", "1.5", "--round-period", "0.3"]
+    extra = ["--peer-timeout", "1.5", "--round-period", "0.5"]
     with NodeFormation(path, tmp_path, key_hex=KEY_HEX, extra=extra) as form:
         assert _started(form), form.logs()
         bad = _outsider(form)
