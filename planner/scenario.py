@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.config.localisation import LocalisationSpec, parse_localisation
 from planner.config.reader import Table, convert, parse_toml, read_text, type_name
 from planner.core import formation as fm
 from planner.core.frames import GeodeticOrigin, axis_vector, geodetic_to_enu, layer_basis
@@ -96,6 +97,7 @@ class Scenario:
     objective: ObjectiveSpec = field(default_factory=ObjectiveSpec)
     dsspa: DsspaSpec = field(default_factory=DsspaSpec)
     comm: CommSpec | None = None
+    localisation: LocalisationSpec | None = None
 
     @property
     def basis(self) -> np.ndarray:
@@ -147,6 +149,7 @@ def parse_scenario(text: str, name: str = "scenario") -> Scenario:
     objective = _objective(root.table("objective", required=False))
     dsspa = _dsspa(root.table("dsspa", required=False))
     comm = _comm(root.table("comm", required=False), {u.id for u in uavs})
+    localisation = parse_localisation(root.table("localisation", required=False))
     root.done()
     scenario = Scenario(
         name=mission_name,
@@ -165,6 +168,7 @@ def parse_scenario(text: str, name: str = "scenario") -> Scenario:
         objective=objective,
         dsspa=dsspa,
         comm=comm,
+        localisation=localisation,
     )
     build_formation(scenario)  # geometry checks: reachable layers, bounds
     return scenario

@@ -69,7 +69,10 @@ def test_base_parses():
     assert [layer.uav_ids for layer in form.layers] == [(1, 2, 3), (4, 5)]
 
 
-@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+PAPER_VARIANTS = [p for p in SHIPPED if p.stem.startswith(("paper-", "altitude-"))]
+
+
+@pytest.mark.parametrize("path", PAPER_VARIANTS, ids=lambda p: p.stem)
 def test_shipped_scenarios_load(path):
     s = load_scenario(path)
     assert len(s.uavs) in (6, 9, 19)

@@ -1,0 +1,69 @@
+"""When the formation re-plans around what it has learned: a pure rule of its state and the
+present moment.
+
+The predicted gain of a new plan is g = 1 − GDOP_new / GDOP_now, both network GDOPs
+(√trace of the CRLB of one bearing per UAV, :func:`planner.core.localisation.snapshot_fisher`)
+about the current estimate: GDOP_now of the geometry flown now, GDOP_new of the plan a
+new epoch would make around the estimate. The rule re-plans when
+
+- g ≥ ``gain`` (the threshold), and
+- the rule is armed: it disarms at each re-plan and re-arms once g has fallen below
+  ``gain − hysteresis`` (a plan that sits on the threshold does not chatter), and
+- at least ``min_interval_s`` have passed since the last re-plan.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from planner.core import localisation as loc
+
+
+@dataclass(frozen=True)
+class ReplanRule:
+    gain: float = 0.10
+    hysteresis: float = 0.03
+    min_interval_s: float = 30.0
+
+
+@dataclass(frozen=True)
+class ReplanState:
+    """Attributes: armed; last_s the time of the last re-plan (−inf: none); count."""
+
+    armed: bool = True
+    last_s: float = -math.inf
+    count: int = 0
+
+
+def predicted_gain(
+    now_sensors_enu: np.ndarray,
+    new_sensors_enu: np.ndarray,
+    estimate_enu: np.ndarray,
+    sigma_az_rad: float,
+    sigma_el_rad: float,
+) -> float:
+    """g = 1 − GDOP_new / GDOP_now about the estimate (−inf … 1; 0 if both unobservable)."""
+    now = loc.crlb_sqrt_trace(
+        loc.snapshot_fisher(now_sensors_enu, estimate_enu, sigma_az_rad, sigma_el_rad)
+    )
+    new = loc.crlb_sqrt_trace(
+        loc.snapshot_fisher(new_sensors_enu, estimate_enu, sigma_az_rad, sigma_el_rad)
+    )
+    if not math.isfinite(new):
+        return -math.inf
+    if not math.isfinite(now):
+        return 1.0
+    return 1.0 - new / now
+
+
+def decide(
+    state: ReplanState, now_s: float, gain: float, rule: ReplanRule
+) -> tuple[bool, ReplanState]:
+    """(re-plan now?, the next state)."""
+    armed = state.armed or gain < rule.gain - rule.hysteresis
+    if armed and gain >= rule.gain and now_s - state.last_s >= rule.min_interval_s:
+        return True, ReplanState(armed=False, last_s=float(now_s), count=state.count + 1)
+    return False, replace(state, armed=armed)
