@@ -39,6 +39,7 @@ __all__ = [
     "build_problem",
     "build_schedule",
     "make_config",
+    "retarget",
     "without_uavs",
 ]
 
@@ -226,6 +227,26 @@ def without_uavs(scenario: Scenario, lost: Iterable[int]) -> Scenario:
     remaining = dataclasses.replace(scenario, layers=tuple(layers), uavs=uavs, comm=comm)
     build_formation(remaining)
     return remaining
+
+
+def retarget(scenario: Scenario, target_enu_m: np.ndarray) -> Scenario:
+    """The scenario planned around another target position (an emitter's estimate).
+
+    The layers stay where they are in space: each layer's offset from the target changes
+    by the target's move along the layer axis, so that no UAV changes layer or altitude
+    band and a re-plan only moves UAVs within their own layers.
+
+    Raises:
+        ScenarioError: the moved target leaves a layer unreachable (ring bounds).
+    """
+    new = np.asarray(target_enu_m, float).copy()
+    shift = float((scenario.target_enu_m - new) @ scenario.basis[:, 2])
+    layers = tuple(
+        LayerSpec(spec.offset_m + shift, spec.count, spec.uav_ids) for spec in scenario.layers
+    )
+    moved = dataclasses.replace(scenario, target_enu_m=new, layers=layers)
+    build_formation(moved)
+    return moved
 
 
 def build_epoch(

@@ -21,6 +21,9 @@ from planner.errors import ScenarioError
 MAX_RATE_HZ = 100.0
 MAX_SPEED_MPS = 1000.0
 MAX_EXTENT_M = 1.0e6
+RELINEARISE_S = 2.0
+"""Seconds between two linearisations of a node's bearings (new bearings enter its
+contribution then; in between, push-sum mixes)."""
 
 
 @dataclass(frozen=True)
@@ -60,6 +63,7 @@ class LocalisationSpec:
             prior_speed_sigma_mps=self.prior_speed_sigma_mps,
             window_s=self.window_s,
             max_bearings=self.max_bearings,
+            relinearise_every=max(1, round(RELINEARISE_S / self.round_period_s)),
         )
 
 

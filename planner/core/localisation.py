@@ -252,13 +252,22 @@ def snapshot_fisher(
     return fisher(snap, np.asarray(emitter_enu, float), STATIC)
 
 
+_TRIU = {k: np.triu_indices(k) for k in (3, 6)}
+
+
+def _triu(k: int) -> tuple[np.ndarray, np.ndarray]:
+    return _TRIU[k] if k in _TRIU else np.triu_indices(k)
+
+
 def pack_symmetric(m: np.ndarray) -> np.ndarray:
     """The upper triangle of a symmetric k × k matrix, row by row (k(k+1)/2 numbers)."""
-    return m[np.triu_indices(len(m))]
+    return m[_triu(len(m))]
 
 
 def unpack_symmetric(v: np.ndarray, k: int) -> np.ndarray:
     """Inverse of :func:`pack_symmetric`."""
     m = np.zeros((k, k))
-    m[np.triu_indices(k)] = v
-    return m + np.triu(m, 1).T
+    rows, cols = _triu(k)
+    m[rows, cols] = v
+    m[cols, rows] = v
+    return m

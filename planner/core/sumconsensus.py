@@ -18,6 +18,7 @@ Memory is one total per member.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -95,7 +96,7 @@ class RunningPushSum:
             total.generation != self.generation
             or sender not in self.members
             or mass.shape != (self.size,)
-            or not (np.all(np.isfinite(mass)) and np.isfinite(total.weight))
+            or not math.isfinite(float(mass.sum()) + float(total.weight))
         ):
             self.ignored += 1
             return False
