@@ -111,6 +111,7 @@ class Formation:
                 vehicle_factory=self._vehicle_factory(uid),
                 clock=self.loop.time,
                 signals=False,
+                wall=self.loop.time,
             )
         async with asyncio.TaskGroup() as tg:
             for uid, node in self.nodes.items():

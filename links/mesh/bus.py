@@ -22,7 +22,7 @@ from __future__ import annotations
 import threading
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any, Self
@@ -288,6 +288,15 @@ class Bus(ClosesOnExit, ABC):
         self.inbox.set_vector_from(
             None if senders is None else frozenset(senders), frozenset(kinds)
         )
+
+    def subscribe_sensor(self, key: str, callback: Callable[[bytes], None]) -> None:
+        """Hand every payload put on ``key`` to ``callback`` (from a transport thread).
+
+        For a sensor on board that publishes on this node's own session, outside the
+        mission's keys (:mod:`links.mesh.sensor`): the payloads are not the mesh's wire
+        messages and are not authenticated; the callback validates them.
+        """
+        raise MeshConfigError("subscribe_sensor", f"{type(self).__name__} has no sensor input")
 
     def rejections(self) -> dict[str, int]:
         """Rejected messages by reason; every reason is present (0 if none)."""

@@ -24,7 +24,7 @@ import itertools
 import random
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 from links.mesh.bus import Bus, ClosesOnExit, MeshConfig
 from links.mesh.errors import MeshConfigError, MeshTimeoutError
@@ -142,6 +142,13 @@ class MemoryNetwork(ClosesOnExit):
             if not buses[j].config.observer:
                 buses[i]._set_alive(j, up)
 
+    def put_sensor(self, key: str, payload: bytes) -> None:
+        """A sensor driver's put on ``key``: every bus subscribed to it gets the payload."""
+        with self._lock:
+            targets = [cb for b in self._buses.values() for k, cb in b._sensors if k == key]
+        for cb in targets:
+            cb(payload)
+
     def inject(self, key: str, payload: bytes, *, sender: int | None = None) -> None:
         """Deliver raw bytes to every node (as an outsider would put them on ``key``)."""
         with self._lock:
@@ -215,6 +222,11 @@ class MemoryBus(Bus):
     def __init__(self, network: MemoryNetwork, config: MeshConfig) -> None:
         super().__init__(config)
         self._network = network
+        self._sensors: list[tuple[str, Callable[[bytes], None]]] = []
+
+    def subscribe_sensor(self, key: str, callback: Callable[[bytes], None]) -> None:
+        """See :meth:`Bus.subscribe_sensor` (fed by :meth:`MemoryNetwork.put_sensor`)."""
+        self._sensors.append((key, callback))
 
     def _transmit(self, kind: str, key: str, payload: bytes) -> None:
         self._network._send(self.config.node_id, key, payload)

@@ -25,7 +25,7 @@ import json
 import logging
 import re
 import threading
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
 import zenoh
@@ -250,6 +250,23 @@ class ZenohBus(Bus):
         """Put arbitrary bytes on ``key`` (for fault injection in tests; bypasses signing)."""
         self._check_open()
         self._session.put(key, payload)
+
+    def subscribe_sensor(self, key: str, callback: Callable[[bytes], None]) -> None:
+        """See :meth:`Bus.subscribe_sensor` (a Zenoh subscriber on this session)."""
+        if key.startswith(self.keys.prefix) or any(c in key for c in "*$#?"):
+            raise MeshConfigError("key", f"{key!r} is a mesh key or a wildcard")
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            if sample.kind == zenoh.SampleKind.PUT:
+                try:
+                    callback(sample.payload.to_bytes())
+                except Exception:  # never raise into Zenoh's thread
+                    log.exception("dropping a sensor sample on %s", sample.key_expr)
+
+        self._sensor_subs = [
+            *getattr(self, "_sensor_subs", []),
+            self._session.declare_subscriber(key, on_sample),
+        ]
 
     def _shutdown(self) -> None:
         self._session.close()

@@ -111,6 +111,9 @@ def parse_localisation(t: Table | None) -> LocalisationSpec | None:
         replan=ReplanRule(
             gain=gain,
             hysteresis=hyst,
+            significance=t.get(
+                "replan_significance", "float", d.replan.significance, nonneg=True, max=1e3
+            ),
             min_interval_s=t.get(
                 "replan_min_interval_s", "float", d.replan.min_interval_s, nonneg=True, max=1e6
             ),

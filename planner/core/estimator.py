@@ -33,7 +33,8 @@ class EstimatorConfig:
         prior_speed_sigma_mps: the prior velocity's (0 ± this per axis; moving only).
         window_s: bearings older than this are dropped (moving only; None keeps all).
         max_bearings: the buffer's size.
-        relinearise_every: rounds between two linearisations of the node's bearings.
+        relinearise_every: rounds between two linearisations of the node's bearings (and
+            whenever the estimate has moved by more than its √trace since the last).
     """
 
     motion: str
@@ -105,6 +106,7 @@ class NodeEstimator:
         self.cov = np.linalg.inv(self.prior[0])
         self.taken = 0
         self._rounds = 0
+        self._lin_x = self.x.copy()
 
     def restart(self, members: Iterable[int], out_degree: int, generation: int, now_s: float):
         """A new generation over ``members`` (a member was lost): the sum starts again from
@@ -125,7 +127,8 @@ class NodeEstimator:
 
     def round(self, now_s: float) -> Total:
         """One consensus round: relinearise when due, split, return the total to send."""
-        if self._rounds % max(1, self.config.relinearise_every) == 0:
+        due = self._rounds % max(1, self.config.relinearise_every) == 0
+        if due or self._moved():
             self._trim(now_s)
             self._relinearise(now_s)
         self._rounds += 1
@@ -154,7 +157,14 @@ class NodeEstimator:
 
     # -- internals -------------------------------------------------------------------
 
+    def _moved(self) -> bool:
+        """The estimate has moved by more than its √trace since the last linearisation
+        (early on, when Gauss–Newton still takes big steps)."""
+        d = self.x[:3] - self._lin_x[:3]
+        return float(d @ d) > float(np.trace(self.cov[:3, :3]))
+
     def _relinearise(self, now_s: float) -> None:
+        self._lin_x = self.x.copy()
         try:
             big_y, small_y = loc.information(
                 self.bearings, self.x, self.config.motion, self.t_ref_s

@@ -9,7 +9,10 @@ new epoch would make around the estimate. The rule re-plans when
 - g ≥ ``gain`` (the threshold), and
 - the rule is armed: it disarms at each re-plan and re-arms once g has fallen below
   ``gain − hysteresis`` (a plan that sits on the threshold does not chatter), and
-- at least ``min_interval_s`` have passed since the last re-plan.
+- at least ``min_interval_s`` have passed since the last re-plan, and
+- the estimate has moved significantly: the plan's centre would move by more than
+  ``significance`` times the estimate's √trace (an estimate still made of a handful of
+  bearings does not move the formation).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ class ReplanRule:
     gain: float = 0.10
     hysteresis: float = 0.03
     min_interval_s: float = 30.0
+    significance: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -60,10 +64,44 @@ def predicted_gain(
 
 
 def decide(
-    state: ReplanState, now_s: float, gain: float, rule: ReplanRule
+    state: ReplanState,
+    now_s: float,
+    gain: float,
+    rule: ReplanRule,
+    *,
+    shift_m: float = math.inf,
+    sigma_m: float = 0.0,
 ) -> tuple[bool, ReplanState]:
-    """(re-plan now?, the next state)."""
+    """(re-plan now?, the next state); ``shift_m`` how far the plan's centre would move,
+    ``sigma_m`` the estimate's √trace."""
     armed = state.armed or gain < rule.gain - rule.hysteresis
-    if armed and gain >= rule.gain and now_s - state.last_s >= rule.min_interval_s:
+    moved = shift_m > rule.significance * sigma_m
+    if armed and moved and gain >= rule.gain and now_s - state.last_s >= rule.min_interval_s:
         return True, ReplanState(armed=False, last_s=float(now_s), count=state.count + 1)
     return False, replace(state, armed=armed)
+
+
+def horizontal_shift(
+    plan_target_enu: np.ndarray, estimate_enu: np.ndarray, axis: np.ndarray
+) -> np.ndarray:
+    """The move of the plan's centre in the layer planes (the layers stay in space)."""
+    shift = np.asarray(estimate_enu, float) - np.asarray(plan_target_enu, float)
+    n = np.asarray(axis, float)
+    return shift - float(shift @ n) * n
+
+
+def recentred_gain(
+    slots_enu: np.ndarray,
+    plan_target_enu: np.ndarray,
+    estimate_enu: np.ndarray,
+    axis: np.ndarray,
+    sigma_az_rad: float,
+    sigma_el_rad: float,
+) -> float:
+    """The predicted gain of re-planning the formation flown now (``slots``, planned about
+    ``plan_target``) around ``estimate``: the new plan is predicted to be the same rings
+    moved in their layer planes under the estimate (what a plan around it is for the
+    ``paper`` objective; the layers stay where they are), the UAVs in the same slots."""
+    shift = horizontal_shift(plan_target_enu, estimate_enu, axis)
+    slots = np.asarray(slots_enu, float)
+    return predicted_gain(slots, slots + shift, estimate_enu, sigma_az_rad, sigma_el_rad)

@@ -23,13 +23,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from links.mavlink.mock.flight import step_towards
-from planner.assemble import Overrides, build_epoch, build_schedule, retarget
+from planner.assemble import Epoch, Overrides, build_epoch, build_schedule, retarget
 from planner.core import localisation as loc
 from planner.core.emitter import TrueEmitter, noisy_bearings
 from planner.core.estimator import NodeEstimator
-from planner.core.replan import ReplanState, decide, predicted_gain
+from planner.core.replan import ReplanState, decide, horizontal_shift, recentred_gain
 from planner.errors import PlannerError, ScenarioError
-from planner.runtime.simulate import simulate
+from planner.runtime.simulate import SimulationResult, simulate
 from planner.scenario import Scenario
 
 
@@ -92,6 +92,36 @@ class LoopResult:
     final_estimates: dict[int, np.ndarray] = field(default_factory=dict)
 
 
+def plan_around(
+    scenario: Scenario,
+    around: np.ndarray,
+    members: tuple[int, ...],
+    number: int,
+    overrides: Overrides,
+    current: dict[int, np.ndarray],
+) -> tuple[Epoch, SimulationResult]:
+    """One DSSPA epoch of ``members`` (every node of them simulated, the scenario's seeded
+    link model) planned around ``around`` from the UAVs' ``current`` positions.
+
+    Deterministic: the same arguments give the same plan bit for bit, so every node that
+    runs it from the same announcement holds the same plan.
+
+    Raises:
+        ScenarioError: the layers cannot be planned around ``around``.
+        PlannerError: the epoch did not commit.
+    """
+    moved = retarget(scenario, around)
+    epoch = build_epoch(
+        moved, members, number, overrides, current_by_id=current, check_connectivity=False
+    )
+    res = simulate(
+        epoch.problem, epoch.schedule, epoch.config, max_rounds=epoch.max_rounds, record=False
+    )
+    if res.x is None or res.plan is None:
+        raise PlannerError(f"re-plan {number}: no committed plan ({res.message})")
+    return epoch, res
+
+
 class _Loop:
     def __init__(self, scenario: Scenario, options: LoopOptions) -> None:
         spec = scenario.localisation
@@ -130,24 +160,13 @@ class _Loop:
 
     def plan(self, around: np.ndarray, now: float, gain: float, reason: str) -> None:
         """One DSSPA epoch of the members around ``around``; the UAVs fly to its slots."""
+        current = {i: self.pos[i] for i in self.members}
         try:
-            moved = retarget(self.scenario, around)
+            epoch, res = plan_around(
+                self.scenario, around, self.members, self.epoch, Overrides(), current
+            )
         except ScenarioError:
             return  # the estimate is where the layers cannot be planned: keep flying
-        current = {i: self.pos[i] for i in self.members}
-        epoch = build_epoch(
-            moved,
-            self.members,
-            self.epoch,
-            Overrides(seed=self.opt.seed),
-            current_by_id=current,
-            check_connectivity=False,
-        )
-        res = simulate(
-            epoch.problem, epoch.schedule, epoch.config, max_rounds=epoch.max_rounds, record=False
-        )
-        if res.x is None:
-            raise PlannerError(f"epoch {self.epoch}: no committed plan ({res.message})")
         before = self._gdop(list(self.goal[i] for i in self.members), around)
         slots = epoch.problem.positions(res.x)
         self.goal.update({i: np.asarray(slots[i], float) for i in self.members})
@@ -179,12 +198,23 @@ class _Loop:
         est = self.nodes[leader].estimate(now + self.spec.plan_lead_s)
         around = est.position_enu_m
         slots = np.array([self.goal[i] for i in self.members])
-        shift = np.asarray(around) - self.plan_target
-        shift = shift - (shift @ self.scenario.basis[:, 2]) * self.scenario.basis[:, 2]
-        gain = predicted_gain(
-            slots, slots + shift, around, self.spec.sigma_az_rad, self.spec.sigma_el_rad
+        gain = recentred_gain(
+            slots,
+            self.plan_target,
+            around,
+            self.scenario.basis[:, 2],
+            self.spec.sigma_az_rad,
+            self.spec.sigma_el_rad,
         )
-        go, self.rule_state = decide(self.rule_state, now, gain, self.spec.replan)
+        shift = horizontal_shift(self.plan_target, around, self.scenario.basis[:, 2])
+        go, self.rule_state = decide(
+            self.rule_state,
+            now,
+            gain,
+            self.spec.replan,
+            shift_m=float(np.linalg.norm(shift)),
+            sigma_m=est.sqrt_trace_m,
+        )
         if go:
             self.plan(around, now, gain, "gain")
 

@@ -85,6 +85,8 @@ class EpochRunner:
         self.stale_epoch = 0
         self._carry: list[Envelope] = []
         self._last_heard: dict[int, float] = {}
+        self.on_status: Callable[[int, dict[str, Any]], None] | None = None
+        """Also told every status heard (the closed loop's estimate consensus)."""
 
     def rejections(self) -> dict[str, int]:
         """The mesh's rejections and the node's own."""
@@ -176,6 +178,8 @@ class EpochRunner:
                 self._last_heard[env.sender] = now
             if env.kind == "status":
                 _note_status(book, env.sender, env.body, epoch)
+                if self.on_status is not None:
+                    self.on_status(env.sender, env.body)
             elif env.kind == "state":
                 outcome = self._state(env, epoch, book)
                 if outcome is not None:

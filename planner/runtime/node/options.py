@@ -33,6 +33,8 @@ class NodeOptions:
         max_rounds: round limit per epoch (default: the scenario's).
         zenoh_config_file: a JSON5 Zenoh configuration for the field (endpoints unchecked).
         allow_non_loopback: accept non-loopback endpoints.
+        start_missions: start each uploaded mission (MAV_CMD_MISSION_START): the closed
+            loop's demo with mock vehicles; off by default (a pilot starts missions).
     """
 
     node_id: int
@@ -55,6 +57,7 @@ class NodeOptions:
     max_rounds: int | None = None
     zenoh_config_file: Path | None = None
     allow_non_loopback: bool = False
+    start_missions: bool = False
 
     @property
     def overrides(self) -> Overrides:

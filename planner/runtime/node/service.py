@@ -49,6 +49,8 @@ class Node:
         vehicle_factory: opens the vehicle link; None plans without a vehicle.
         clock: the running event loop's clock (its timers bound every wait).
         signals: stop on SIGINT and SIGTERM (off for nodes sharing a process).
+        wall: the formation's common clock, that bearings are stamped with (default
+            ``time.time``; the closed loop only).
     """
 
     def __init__(
@@ -60,6 +62,7 @@ class Node:
         vehicle_factory: Callable[[], Any] | None = None,
         clock: Callable[[], float] = time.monotonic,
         signals: bool = True,
+        wall: Callable[[], float] | None = None,
     ) -> None:
         if options.node_id not in scenario.uav_ids:
             raise ScenarioError("--id", f"UAV {options.node_id} is not in the scenario")
@@ -81,6 +84,9 @@ class Node:
         self._stop = asyncio.Event()
         self._publisher = StatusPublisher(self.status, options.status_period_s)
         self._start_enu: list[float] | None = None
+        self._wall = time.time if wall is None else wall
+        self.localiser: Any = None  # .localiser.Localiser with [localisation]
+        self.loop: Any = None  # .loop.ClosedLoop with [localisation]
 
     # -- public --------------------------------------------------------------------
 
@@ -149,6 +155,9 @@ class Node:
         epoch = await self._plan(current)
         if epoch is not None:
             await self._commit_and_upload(epoch)
+        if epoch is not None and self.loop is not None and self.plan is not None:
+            self.loop.start_from(self.plan)
+            await self.loop.run(self._stop)
 
     async def _connect_vehicle(self) -> np.ndarray | None:
         if self.vehicle is None:
@@ -175,6 +184,8 @@ class Node:
             clock=self._clock,
             stop=self._stop,
         )
+        if self.scenario.localisation is not None:
+            self._start_loop(bus, links)
         peers = config.members - {self.me}
         if not await join(bus, peers, self.options.join_timeout_s, self._clock, self._stop):
             return False
@@ -235,6 +246,67 @@ class Node:
         self.status.verified = True
         self.status.phase = "verified"
         log.info("UAV %d: %d mission items uploaded and verified", self.me, items)
+        await self._start_mission()
+
+    # -- the closed loop (docs/localisation.md) ------------------------------------------
+
+    def _start_loop(self, bus: Bus, links: ScheduleLinks) -> None:
+        """Bearings in, the estimate's consensus in the statuses, the loop after commit."""
+        from planner.runtime.node.localiser import Localiser
+        from planner.runtime.node.loop import ClosedLoop
+
+        members = sorted(self.scenario.uav_ids)
+        degree = len([j for j in links.schedule.neighbours(self.me) if j in members])
+        self.localiser = Localiser(self.scenario, self.me, members, degree, self._wall)
+        bus.subscribe_sensor(self.localiser.key, self.localiser.on_bearing)
+        self.loop = ClosedLoop(
+            self.scenario,
+            self.me,
+            self.status,
+            bus,
+            self.localiser,
+            self.options.overrides,
+            self._wall,
+            self._vehicle_position,
+            self._upload_replan,
+        )
+        assert self.runner is not None
+        self.runner.on_status = self.loop.on_status
+
+    async def _vehicle_position(self) -> np.ndarray | None:
+        if self.vehicle is None or self.vehicle.link is None:
+            return None
+        from planner.core.frames import geodetic_to_enu
+
+        try:
+            p = await asyncio.to_thread(self.vehicle.link.position, 2.0)
+        except Exception as exc:
+            raise PlannerError(str(exc)) from exc
+        return geodetic_to_enu(p.lat_deg, p.lon_deg, p.alt_amsl_m, self.scenario.origin)
+
+    async def _upload_replan(self, plan: Plan) -> None:
+        """A re-plan's mission: stored, uploaded, verified, started (with start_missions)."""
+        self.plan = plan
+        self.plan_path = store_plan(self.options.state_dir, self.scenario.name, self.me, plan)
+        if self.vehicle is None:
+            return
+        try:
+            items = await self.vehicle.upload(plan)
+        except PlannerError as exc:
+            log.error("UAV %d: re-plan upload failed: %s", self.me, exc)
+            self.status.verified = False
+            return
+        self.status.verified = True
+        log.info("UAV %d: re-plan mission of %d items uploaded and verified", self.me, items)
+        await self._start_mission()
+
+    async def _start_mission(self) -> None:
+        if not self.options.start_missions or self.vehicle is None or self.vehicle.link is None:
+            return
+        try:
+            await asyncio.to_thread(self.vehicle.link.start_mission, 2.0)
+        except Exception as exc:
+            log.warning("UAV %d: could not start the mission: %s", self.me, exc)
 
     # -- reporting -------------------------------------------------------------------
 
@@ -258,6 +330,8 @@ class Node:
         if bus is None or bus.closed:
             return None
         st = self.status
+        if self.localiser is not None:
+            st.emitter = self.localiser.step()
         if self.runner is not None:
             st.rejected = self.runner.rejections()
             cost = self.runner.global_cost()

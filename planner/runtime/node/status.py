@@ -45,6 +45,9 @@ class NodeStatus:
     messages_sent: int = 0
     bytes_sent: int = 0
     received: dict[str, int] = field(default_factory=dict)
+    emitter: dict[str, Any] | None = None
+    position_enu_m: list[float] | None = None
+    replans: int = 0
 
     def body(self) -> dict[str, Any]:
         """A JSON body with finite numbers only (None where unknown)."""
@@ -82,6 +85,10 @@ class NodeStatus:
             # compares these across nodes; in the field only the differences above count
             "joined_mono_s": self.joined_s,
             "committed_mono_s": self.committed_s,
+            # the closed loop (docs/localisation.md): None without [localisation]
+            "emitter": self.emitter,
+            "position_enu_m": self.position_enu_m,
+            "replans": self.replans,
         }
 
     def forget_commit(self) -> None:
