@@ -45,6 +45,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "planner.commands.preview",
         "ground-station view: watch the consensus, see the plan, serve the web page",
     ),
+    "emitter": (
+        "planner.commands.emitter",
+        "a hidden emitter: publish each UAV's noisy bearing of it (the closed loop's sensor)",
+    ),
     "plan": (
         "planner.commands.plan",
         "plan the formation with DSSPA (all nodes simulated in-process)",

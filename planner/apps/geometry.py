@@ -76,8 +76,11 @@ class Ellipse:
 def error_ellipse(plan: Plan) -> Ellipse | None:
     """The plan's horizontal 1-σ error ellipse (see :class:`Ellipse`), or None."""
     p = covariance(plan)
-    if p is None:
-        return None
+    return None if p is None else ellipse_of(p)
+
+
+def ellipse_of(p: np.ndarray) -> Ellipse:
+    """The horizontal 1-σ ellipse of a 3 × 3 ENU covariance (an estimate's, or F⁻¹)."""
     vals, vecs = np.linalg.eigh(p[:2, :2])
     major = vecs[:, 1]
     return Ellipse(

@@ -212,6 +212,7 @@ def _serve_live(
 
     state = LiveState(mission=scenario.name, members=scenario.uav_ids)
     state.frame = scenario_frame(scenario)
+    state.origin = scenario.origin
     feeder: MeshFeeder | None = None
 
     def on_plan(plan: Plan, vehicles: dict[int, Any]) -> dict[int, dict[str, Any]]:

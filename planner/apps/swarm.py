@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Protocol
 
 from links.ports import free_loopback_port
+from planner.apps import swarm_loop
 from planner.apps.processes import ChildProcess
 from planner.apps.swarm_result import SwarmResult, persona, summarise
 from planner.core.frames import enu_to_geodetic
@@ -75,6 +76,8 @@ class SwarmOptions:
     kill: tuple[tuple[int, float], ...] = ()  # (uav id, seconds after all joined)
     linger_s: float = 0.0  # keep the formation up this long after it finished
     position_source: str = "scenario"
+    emitter: str | None = None  # E,N,U[,VE,VN,VU]: close the loop (docs/localisation.md)
+    loop_s: float = 240.0  # how long the closed loop is watched
 
 
 @dataclass(frozen=True)
@@ -135,6 +138,7 @@ def run_swarm(
     mocks: dict[int, ChildProcess] = {}
     nodes: dict[int, ChildProcess] = {}
     observer_bus = None
+    loop = None
     t_start = time.monotonic()
     try:
         urls = _start_mocks(run, mocks, out)
@@ -152,6 +156,8 @@ def run_swarm(
         observer_bus = ZenohBus(observer_config(scenario, run.key), zenoh_config(connect=endpoints))
         obs = Observer(scenario, observer_bus)
         finished = _watch(scenario, obs, nodes, options, out)
+        if finished and options.emitter is not None:
+            loop = _close_loop(run, obs, nodes, seed_ep, out)
         statuses = dict(obs.statuses)
         _linger(obs, options, seed_ep, out)
     finally:
@@ -161,9 +167,35 @@ def run_swarm(
         for p in mocks.values():
             p.stop(5.0)
     wall_s = time.monotonic() - t_start
-    return summarise(
+    result = summarise(
         scenario, options, statuses, exit_codes, finished, run.workdir, run.state_dir, urls, wall_s
     )
+    if options.emitter is not None:
+        result.loop = loop
+        if loop is None or not loop.ok:
+            result.ok = False
+            result.message += "; closed loop: " + ("not run" if loop is None else loop.message)
+    return result
+
+
+def _close_loop(
+    run: _Launch, obs: Observer, nodes: dict[int, ChildProcess], seed_ep: str, out: Report
+) -> swarm_loop.LoopSummary:
+    """Start the emitter, watch the loop for ``loop_s``, stop the emitter."""
+    from planner.apps.emitter import parse_emitter
+
+    assert run.options.emitter is not None
+    truth = parse_emitter(run.options.emitter)
+    t0 = time.time()
+    key = None if run.key_file is None else str(run.key_file)
+    cmd = swarm_loop.emitter_command(str(run.scenario_path), seed_ep, run.options.emitter, key, t0)
+    emitter = run.start("emitter", cmd)
+    out.note(f"emitter started (PID {emitter.pid}); the nodes measure, agree and re-plan")
+    alive = {i for i, p in nodes.items() if p.popen.poll() is None}
+    try:
+        return swarm_loop.watch_loop(run.scenario, obs, truth, t0, run.options.loop_s, out, alive)
+    finally:
+        emitter.stop(5.0)
 
 
 def _linger(obs: Observer, options: SwarmOptions, seed_ep: str, out: Report) -> None:
@@ -215,6 +247,9 @@ def _start_mocks(run: _Launch, mocks: dict[int, ChildProcess], out: Report) -> d
             "--home",
             home,
         ]
+        sim = scenario.localisation.simulator if scenario.localisation else None
+        if run.options.emitter is not None and sim is not None:
+            cmd += ["--speed", str(sim.speed_h_mps)]
         mocks[u.id] = run.start(f"mock{u.id}", cmd)
     urls: dict[int, str] = {}
     for uid, proc in mocks.items():
@@ -264,6 +299,8 @@ def _node_command(run: _Launch, uid: int, url: str, ports: dict[int, int]) -> li
             cmd += [flag, str(value)]
     if run.key_file is not None:
         cmd += ["--key-file", str(run.key_file)]
+    if options.emitter is not None:
+        cmd += ["--start-missions"]
     return cmd
 
 
@@ -358,6 +395,8 @@ def describe(result: SwarmResult) -> str:
         mark = "verified" if v["verified"] else ("killed" if v["killed"] else "NOT verified")
         extra = f" ({v['error']})" if v.get("error") else ""
         lines.append(f"  UAV {v['id']:>3} {v['autopilot']:<9} {v['vehicle']}: {mark}{extra}")
+    if result.loop is not None or "closed loop" in result.message:
+        lines.extend(swarm_loop.describe_loop(result.loop))
     lines.append(("OK: " if result.ok else "FAILED: ") + result.message)
     lines.append(f"logs and stored plans: {result.workdir}")
     return "\n".join(lines)

@@ -25,6 +25,7 @@ class SwarmResult:
     traffic: dict[str, float | None]
     workdir: Path
     statuses: dict[int, dict[str, Any]] = field(default_factory=dict)
+    loop: Any = None  # swarm_loop.LoopSummary of a closed-loop run
 
     def to_json(self) -> dict[str, Any]:
         doc: dict[str, Any] = dict(self.plan or {})
@@ -38,6 +39,8 @@ class SwarmResult:
                 "workdir": str(self.workdir),
             }
         )
+        if self.loop is not None:
+            doc["closed_loop"] = self.loop.to_json()
         return doc
 
 

@@ -150,6 +150,14 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="accept Zenoh endpoints that are not loopback (default: refused)",
     )
     p.add_argument(
+        "--start-missions",
+        dest="start_missions",
+        action="store_true",
+        default=None,
+        help="start every uploaded mission (the closed loop's demo with mock vehicles; "
+        "default: a pilot starts them)",
+    )
+    p.add_argument(
         "--log-level",
         default="INFO",
         choices=("DEBUG", "INFO", "WARNING", "ERROR"),
@@ -179,6 +187,7 @@ _CONFIG_KEYS = {
     "max_rounds": "int",
     "zenoh_config_file": "str",
     "allow_non_loopback": "bool",
+    "start_missions": "bool",
 }
 
 

@@ -99,6 +99,20 @@ def _run_options(p: argparse.ArgumentParser) -> None:
         metavar="DIR",
         help="logs and stored plans here (default: a new temporary folder, printed)",
     )
+    p.add_argument(
+        "--emitter",
+        metavar="E,N,U[,VE,VN,VU]",
+        help="close the loop: a hidden emitter there (ENU m about the origin, m/s); the "
+        "nodes measure its bearings, agree on it and re-plan (the scenario needs "
+        "[localisation])",
+    )
+    p.add_argument(
+        "--loop-duration",
+        type=float,
+        default=240.0,
+        metavar="S",
+        help="how long the closed loop runs after the first missions (default 240)",
+    )
     p.add_argument("--json", type=Path, metavar="FILE", help="write the summary as JSON")
 
 
@@ -116,7 +130,11 @@ def run(args: argparse.Namespace) -> int:
         kill=tuple(args.kill),
         linger_s=args.linger,
         position_source=args.position,
+        emitter=args.emitter,
+        loop_s=args.loop_duration,
     )
+    if args.emitter is not None:
+        _check_loop(args)
     from planner.apps.terminal import LiveStatus
 
     with LiveStatus(sys.stderr) as status:
@@ -126,3 +144,15 @@ def run(args: argparse.Namespace) -> int:
         args.json.write_text(json.dumps(result.to_json(), indent=2) + "\n", encoding="utf-8")
         print(f"wrote {args.json}")
     return 0 if result.ok else 1
+
+
+def _check_loop(args: argparse.Namespace) -> None:
+    from planner.apps.emitter import parse_emitter
+    from planner.errors import ScenarioError
+    from planner.scenario import load_scenario
+
+    parse_emitter(args.emitter)
+    if load_scenario(args.scenario).localisation is None:
+        raise ScenarioError("--emitter", "the scenario has no [localisation] section")
+    if not args.loop_duration > 0:
+        raise ScenarioError("--loop-duration", f"must be > 0, got {args.loop_duration}")

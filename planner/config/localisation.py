@@ -46,7 +46,7 @@ class LocalisationSpec:
     window_s: float | None = None
     prior_sigma_m: float = 3000.0
     prior_speed_sigma_mps: float = 30.0
-    round_period_s: float = 0.5
+    round_period_s: float = 0.25
     decide_period_s: float = 5.0
     plan_lead_s: float = 0.0
     max_bearings: int = 4096

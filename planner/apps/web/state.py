@@ -140,12 +140,16 @@ class LiveState:
         self.source = "live"
         self.note: str | None = None
         self.frame: dict[str, Any] | None = None
+        self.origin: Any = None  # GeodeticOrigin: turns the closed loop's estimate into degrees
+        self.emitter: dict[str, Any] | None = None
+        self._emitter_from: int | None = None
 
     # -- writers (the mesh thread) ---------------------------------------------------
 
     def update_status(self, uid: int, body: Mapping[str, Any]) -> None:
         """Absorb one status message of node ``uid``."""
         status = clean_status(body)
+        self._update_emitter(uid, body.get("emitter"))
         with self._lock:
             node = self._nodes.get(uid)
             if node is None:
@@ -164,6 +168,19 @@ class LiveState:
                         status["disagreement"],
                     ]
                 )
+
+    def _update_emitter(self, uid: int, field: Any) -> None:
+        """The estimate of the lowest node that tells one (the nodes agree on it)."""
+        if self.origin is None or not isinstance(field, Mapping):
+            return
+        if self._emitter_from is not None and uid > self._emitter_from:
+            return
+        from planner.apps.web.view import emitter_view
+
+        view = emitter_view(field, self.origin)
+        if view is not None:
+            with self._lock:
+                self.emitter, self._emitter_from = {**view, "from": uid}, uid
 
     def update_position(self, uid: int, position: Mapping[str, Any]) -> None:
         """A vehicle's position (degrees, metres AMSL; ``relative_alt_m`` above home)."""
@@ -244,6 +261,7 @@ class LiveState:
                 "nodes": self.nodes(),
                 "history": rows,
                 "statuses": list(STATUSES) if self.source == "live" else ["planned"],
+                "emitter": self.emitter,
             }
             if plan_version != self._plan_version:
                 msg["plan"] = self.view

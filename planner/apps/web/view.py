@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from planner.apps import geometry as geo
-from planner.core.frames import enu_to_geodetic, geodetic_to_enu
+from planner.core.frames import GeodeticOrigin, enu_to_geodetic, geodetic_to_enu
 from planner.plan.document import Plan
 from planner.scenario import Scenario
 
@@ -185,4 +185,34 @@ def scenario_frame(scenario: Scenario) -> dict[str, Any]:
     return {
         "target": where(scenario.target_enu_m),
         "starts": [{"id": u.id, **where(u.initial_enu_m)} for u in scenario.uavs],
+    }
+
+
+def emitter_view(field: Mapping[str, Any], origin: GeodeticOrigin) -> dict[str, Any] | None:
+    """The closed loop's estimate from a node's status ``emitter`` field: centre, 1-σ
+    ellipse (East–North) as latitude/longitude points, √trace; None if unusable."""
+    enu, cov = field.get("enu_m"), field.get("cov_m2")
+    if not (isinstance(enu, list) and len(enu) == 3 and isinstance(cov, list) and len(cov) == 9):
+        return None
+    try:
+        centre = np.array(enu, float)
+        p = np.array(cov, float).reshape(3, 3)
+    except (TypeError, ValueError):
+        return None
+    if not (np.all(np.isfinite(centre)) and np.all(np.isfinite(p))):
+        return None
+    ell = geo.ellipse_of(0.5 * (p + p.T))
+    en = ell.points_en(centre[:2])
+    pts = np.column_stack([en, np.full(len(en), centre[2])])
+    lat, lon, alt = enu_to_geodetic(centre, origin)
+    lats, lons, _ = enu_to_geodetic(pts, origin)
+    return {
+        "lat": float(lat),
+        "lon": float(lon),
+        "alt_amsl_m": float(alt),
+        "points": [[float(a), float(b)] for a, b in zip(lats, lons, strict=True)],
+        "semi_major_m": ell.semi_major_m,
+        "semi_minor_m": ell.semi_minor_m,
+        "sqrt_trace_m": ell.rms_3d_m,
+        "bearings": field.get("bearings") if isinstance(field.get("bearings"), int) else None,
     }

@@ -29,6 +29,10 @@ const App = {
     this.nodes = msg.nodes;
     this.table(msg.nodes);
     FormationMap.drawUavs(msg.nodes, this.plan, this.frame);
+    FormationMap.drawEmitter(msg.emitter || null);
+    const ef = document.getElementById("emitter-figure");
+    if (ef) ef.textContent = msg.emitter
+      ? `emitter estimate ±${fmt(msg.emitter.sqrt_trace_m, 1)} m (√trace)` : "";
     Charts.add(msg.history || []);
     if (msg.source !== "live") Charts.offline();
   },

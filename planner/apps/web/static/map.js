@@ -59,6 +59,22 @@ const FormationMap = {
     }).addTo(this.planLayer);
   },
 
+  drawEmitter(em) {
+    // the closed loop's estimate of the emitter and its 1-σ ellipse, redrawn as it shrinks
+    if (!this.emitterLayer) this.emitterLayer = L.layerGroup().addTo(this.map);
+    this.emitterLayer.clearLayers();
+    if (!em) return;
+    L.polygon(em.points, { color: "#6a1b9a", weight: 2, fillOpacity: 0.15,
+      className: "emitter-ellipse" })
+      .bindTooltip(`emitter estimate (UAV ${em.from}): 1-σ ${fmt(em.semi_major_m, 1)} × ` +
+        `${fmt(em.semi_minor_m, 1)} m, √trace ${fmt(em.sqrt_trace_m, 1)} m`)
+      .addTo(this.emitterLayer);
+    L.marker([em.lat, em.lon], {
+      icon: L.divIcon({ className: "emitter-marker", html: "◉", iconSize: [18, 18] }),
+      title: `emitter estimate, ${fmt(em.alt_amsl_m, 0)} m AMSL`,
+    }).addTo(this.emitterLayer);
+  },
+
   drawPlan(plan) {
     this.planDrawn = true;
     this.planLayer.clearLayers();
