@@ -249,7 +249,7 @@ def _start_mocks(run: _Launch, mocks: dict[int, ChildProcess], out: Report) -> d
         ]
         sim = scenario.localisation.simulator if scenario.localisation else None
         if run.options.emitter is not None and sim is not None:
-            cmd += ["--speed", str(sim.speed_h_mps)]
+            cmd += ["--speed", str(sim.speed_h_mps), "--climb", str(sim.speed_v_mps)]
         mocks[u.id] = run.start(f"mock{u.id}", cmd)
     urls: dict[int, str] = {}
     for uid, proc in mocks.items():

@@ -41,6 +41,7 @@ class LoopSummary:
     final_error_m: float | None = None
     final_sqrt_trace_m: float | None = None
     final_spread_m: float | None = None
+    final_positions: dict[int, list[float]] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -54,6 +55,7 @@ class LoopSummary:
             "final_error_m": self.final_error_m,
             "final_sqrt_trace_m": self.final_sqrt_trace_m,
             "final_spread_m": self.final_spread_m,
+            "final_positions_enu_m": {str(k): v for k, v in self.final_positions.items()},
         }
 
 
@@ -137,6 +139,10 @@ def _report(
 
 
 def _verdict(res: LoopSummary, obs: Observer, alive: set[int]) -> LoopSummary:
+    for i in sorted(alive):
+        p = (obs.statuses.get(i) or {}).get("position_enu_m")
+        if isinstance(p, list) and len(p) == 3:
+            res.final_positions[i] = [float(v) for v in p]
     if len(res.trace) < 2:
         res.message = "no estimates heard from the nodes"
         return res

@@ -94,6 +94,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-answer", action="store_true", help="ignore the mission protocol")
     p.add_argument("--seed", type=int, default=0, help="seed of the injected faults")
     p.add_argument("--speed", type=float, default=12.0, metavar="M/S", help="horizontal speed")
+    p.add_argument("--climb", type=float, default=3.0, metavar="M/S", help="vertical speed")
     p.set_defaults(func=run)
 
 
@@ -115,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
                 seed=args.seed,
             ),
             speed_h_mps=args.speed,
+            speed_v_mps=args.climb,
         )
         mock = MockVehicle(args.listen, config).open()
     except (ValueError, MavlinkError) as exc:
