@@ -15,7 +15,7 @@ vehicles flying their transits, noisy bearings of a hidden emitter. It prints:
   of bearings): the loop's RMSE against theirs;
 - moving: ``localise-19-moving`` (20 m/s): the tracking error against 3 × the CRLB over
   the last half of the run, the re-plans and the shortest interval between two;
-- loss: 30 % link loss and UAV 1 killed at 150 s: the survivors' largest disagreement on
+- loss: 30 % link loss and UAV 12 killed at 150 s: the survivors' largest disagreement on
   the estimate, against the estimate's √trace, and the re-plans after the kill.
 """
 
@@ -115,7 +115,7 @@ def loss() -> None:
         sc = load_scenario(SCENARIOS / f"{name}.toml")
         _loss(
             name,
-            run_loop(sc, LoopOptions(duration_s=duration, seed=0, link_loss=0.3, kill=(1, 150.0))),
+            run_loop(sc, LoopOptions(duration_s=duration, seed=0, link_loss=0.3, kill=(12, 150.0))),
         )
 
 
@@ -124,7 +124,7 @@ def _loss(name: str, r: LoopResult) -> None:
     worst = max(
         s / t for s, t, tt in zip(r.spread_m, r.sqrt_trace_m, r.times_s, strict=False) if tt > 165
     )
-    print(f"loss: {name}, 30 % link loss, UAV 1 killed at 150 s")
+    print(f"loss: {name}, 30 % link loss, UAV 12 killed at 150 s")
     _replans(r)
     print(
         f"  survivors {len(r.alive)}; at the end they agree within {r.final_spread_m:.3f} m "

@@ -8,7 +8,7 @@ import pytest
 from planner.core import gdop
 from planner.core import localisation as loc
 from planner.core.emitter import TrueEmitter, noisy_bearings
-from planner.core.replan import ReplanRule, ReplanState, decide, predicted_gain
+from planner.core.replan import ReplanRule, ReplanState, decide, predicted_gain, settled
 from planner.core.sumconsensus import RunningPushSum, Total
 from planner.errors import GeometryError
 
@@ -197,3 +197,14 @@ def test_predicted_gain_is_the_relative_gdop_drop():
     assert 0.0 < g < 1.0
     assert predicted_gain(RING, RING, ground, 0.01, 0.01) == pytest.approx(0.0)
     assert predicted_gain(RING, off, ground, 0.01, 0.01) < 0.0
+
+
+def test_rule_waits_for_a_settled_significant_move():
+    rule = ReplanRule(gain=0.2, hysteresis=0.05, min_interval_s=0.0, significance=3.0)
+    st = ReplanState()
+    assert not decide(st, 1.0, 0.9, rule, shift_m=100.0, sigma_m=40.0)[0]  # 2.5 sigma only
+    assert not decide(st, 1.0, 0.9, rule, shift_m=100.0, sigma_m=10.0, settled=False)[0]
+    assert decide(st, 1.0, 0.9, rule, shift_m=100.0, sigma_m=10.0, settled=True)[0]
+    assert not settled(None, np.zeros(3), 5.0)
+    assert settled(np.zeros(3), np.array([3.0, 0.0, 0.0]), 5.0)
+    assert not settled(np.zeros(3), np.array([6.0, 0.0, 0.0]), 5.0)

@@ -73,10 +73,10 @@ def test_moving_emitter_is_tracked_within_three_crlb_with_rate_limited_replans()
 
 
 def test_loss_and_a_killed_node_survivors_agree_and_keep_replanning():
-    r = run_loop(MOVING, LoopOptions(duration_s=300.0, seed=2, link_loss=0.3, kill=(1, 120.0)))
-    assert r.alive == tuple(range(2, 20))
-    lost = [p for p in r.replans if p.reason == "lost UAV 1"]
-    assert len(lost) == 1 and 1 not in lost[0].members
+    r = run_loop(MOVING, LoopOptions(duration_s=300.0, seed=2, link_loss=0.3, kill=(12, 120.0)))
+    assert r.alive == tuple(i for i in range(1, 20) if i != 12)
+    lost = [p for p in r.replans if p.reason == "lost UAV 12"]
+    assert len(lost) == 1 and 12 not in lost[0].members
     assert len([p for p in r.replans if p.t_s > lost[0].t_s and p.reason == "gain"]) >= 2
     assert r.final_spread_m < 0.5 * r.final_sqrt_trace_m
     assert r.final_error_m < 3.0 * r.crlb_sqrt_trace_m

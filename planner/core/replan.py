@@ -12,7 +12,9 @@ new epoch would make around the estimate. The rule re-plans when
 - at least ``min_interval_s`` have passed since the last re-plan, and
 - the estimate has moved significantly: the plan's centre would move by more than
   ``significance`` times the estimate's √trace (an estimate still made of a handful of
-  bearings does not move the formation).
+  bearings does not move the formation), and
+- the estimate has settled: it moved by less than its √trace since the previous
+  judgement (Gauss–Newton and the consensus have caught up with the bearings).
 """
 
 from __future__ import annotations
@@ -71,11 +73,12 @@ def decide(
     *,
     shift_m: float = math.inf,
     sigma_m: float = 0.0,
+    settled: bool = True,
 ) -> tuple[bool, ReplanState]:
     """(re-plan now?, the next state); ``shift_m`` how far the plan's centre would move,
-    ``sigma_m`` the estimate's √trace."""
+    ``sigma_m`` the estimate's √trace, ``settled`` whether it has settled."""
     armed = state.armed or gain < rule.gain - rule.hysteresis
-    moved = shift_m > rule.significance * sigma_m
+    moved = settled and shift_m > rule.significance * sigma_m
     if armed and moved and gain >= rule.gain and now_s - state.last_s >= rule.min_interval_s:
         return True, ReplanState(armed=False, last_s=float(now_s), count=state.count + 1)
     return False, replace(state, armed=armed)
@@ -105,3 +108,10 @@ def recentred_gain(
     shift = horizontal_shift(plan_target_enu, estimate_enu, axis)
     slots = np.asarray(slots_enu, float)
     return predicted_gain(slots, slots + shift, estimate_enu, sigma_az_rad, sigma_el_rad)
+
+
+def settled(previous: np.ndarray | None, now: np.ndarray, sigma_m: float) -> bool:
+    """The estimate moved by less than its √trace since the previous judgement."""
+    if previous is None:
+        return False
+    return float(np.linalg.norm(np.asarray(now) - np.asarray(previous))) < sigma_m

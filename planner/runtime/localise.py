@@ -27,7 +27,13 @@ from planner.assemble import Epoch, Overrides, build_epoch, build_schedule, reta
 from planner.core import localisation as loc
 from planner.core.emitter import TrueEmitter, noisy_bearings
 from planner.core.estimator import NodeEstimator
-from planner.core.replan import ReplanState, decide, horizontal_shift, recentred_gain
+from planner.core.replan import (
+    ReplanState,
+    decide,
+    horizontal_shift,
+    recentred_gain,
+    settled,
+)
 from planner.errors import PlannerError, ScenarioError
 from planner.runtime.simulate import SimulationResult, simulate
 from planner.scenario import Scenario
@@ -148,6 +154,7 @@ class _Loop:
         }
         self.taken: dict[int, list[loc.Bearings]] = {i: [] for i in self.ids}
         self.rule_state = ReplanState()
+        self.judged: np.ndarray | None = None  # the estimate at the last judgement
         self.epoch = 0
         self.plan_target = np.array(scenario.target_enu_m, float)
         self.result = LoopResult(truth=truth)
@@ -214,7 +221,9 @@ class _Loop:
             self.spec.replan,
             shift_m=float(np.linalg.norm(shift)),
             sigma_m=est.sqrt_trace_m,
+            settled=settled(self.judged, around, est.sqrt_trace_m),
         )
+        self.judged = np.array(around, float)
         if go:
             self.plan(around, now, gain, "gain")
 

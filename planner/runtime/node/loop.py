@@ -30,7 +30,13 @@ import numpy as np
 
 from links.mesh.bus import Bus
 from planner.assemble import Overrides
-from planner.core.replan import ReplanState, decide, horizontal_shift, recentred_gain
+from planner.core.replan import (
+    ReplanState,
+    decide,
+    horizontal_shift,
+    recentred_gain,
+    settled,
+)
 from planner.errors import PlannerError, ScenarioError
 from planner.plan.document import Commit, Plan, build_plan, plan_digest
 from planner.runtime.localise import plan_around
@@ -108,6 +114,7 @@ class ClosedLoop:
         self.members: tuple[int, ...] = tuple(status.members)
         self.plan_target = np.array(scenario.target_enu_m, float)
         self.slots: dict[int, np.ndarray] = {}
+        self.judged: np.ndarray | None = None  # the estimate at the last judgement
 
     def start_from(self, plan: Plan) -> None:
         """The first committed plan: where the UAVs are going."""
@@ -177,7 +184,9 @@ class ClosedLoop:
             self.spec.replan,
             shift_m=float(np.linalg.norm(shift)),
             sigma_m=est.sqrt_trace_m,
+            settled=settled(self.judged, est.position_enu_m, est.sqrt_trace_m),
         )
+        self.judged = np.array(est.position_enu_m, float)
         if not go:
             return
         current = {
