@@ -151,6 +151,11 @@ class NodeEstimator:
             return self.estimate(now_s)
         return self.estimate(now_s)
 
+    def predict(self, x: np.ndarray, at_s: float) -> np.ndarray:
+        """Where a state of this generation puts the emitter at ``at_s``."""
+        k = len(x)
+        return loc.position_now(x, np.zeros((k, k)), at_s, self.config.motion, self.t_ref_s)[0]
+
     def estimate(self, now_s: float) -> Estimate:
         pos, pcov = loc.position_now(self.x, self.cov, now_s, self.config.motion, self.t_ref_s)
         return Estimate(self.x.copy(), self.cov.copy(), pos, pcov, float(now_s))

@@ -154,7 +154,7 @@ class _Loop:
         }
         self.taken: dict[int, list[loc.Bearings]] = {i: [] for i in self.ids}
         self.rule_state = ReplanState()
-        self.judged: np.ndarray | None = None  # the estimate at the last judgement
+        self.judged: np.ndarray | None = None  # the state at the last judgement
         self.epoch = 0
         self.plan_target = np.array(scenario.target_enu_m, float)
         self.result = LoopResult(truth=truth)
@@ -201,8 +201,8 @@ class _Loop:
         )
 
     def judge(self, now: float) -> None:
-        leader = min(self.members)
-        est = self.nodes[leader].estimate(now + self.spec.plan_lead_s)
+        node = self.nodes[min(self.members)]
+        est = node.estimate(now + self.spec.plan_lead_s)
         around = est.position_enu_m
         slots = np.array([self.goal[i] for i in self.members])
         gain = recentred_gain(
@@ -221,9 +221,13 @@ class _Loop:
             self.spec.replan,
             shift_m=float(np.linalg.norm(shift)),
             sigma_m=est.sqrt_trace_m,
-            settled=settled(self.judged, around, est.sqrt_trace_m),
+            settled=settled(
+                None if self.judged is None else node.predict(self.judged, est.at_s),
+                around,
+                est.sqrt_trace_m,
+            ),
         )
-        self.judged = np.array(around, float)
+        self.judged = est.x  # a moving emitter's state is judged where it says it is now
         if go:
             self.plan(around, now, gain, "gain")
 
@@ -261,6 +265,7 @@ class _Loop:
     def lose(self, uav: int, now: float) -> None:
         """The others drop ``uav``: a new generation and a re-plan without it."""
         self.members = tuple(i for i in self.members if i != uav)
+        self.judged = None  # the new generation has its own reference time
         for i in self.members:
             self.nodes[i].restart(self.members, self._degree(i, self.members), self.epoch, now)
         leader = min(self.members)

@@ -114,7 +114,7 @@ class ClosedLoop:
         self.members: tuple[int, ...] = tuple(status.members)
         self.plan_target = np.array(scenario.target_enu_m, float)
         self.slots: dict[int, np.ndarray] = {}
-        self.judged: np.ndarray | None = None  # the estimate at the last judgement
+        self.judged: np.ndarray | None = None  # the state at the last judgement
 
     def start_from(self, plan: Plan) -> None:
         """The first committed plan: where the UAVs are going."""
@@ -164,7 +164,8 @@ class ClosedLoop:
             self.positions[self.me] = self.status.position_enu_m
 
     def _judge(self, now: float) -> None:
-        est = self.localiser.estimator.estimate(now + self.spec.plan_lead_s)
+        estimator = self.localiser.estimator
+        est = estimator.estimate(now + self.spec.plan_lead_s)
         if not np.all(np.isfinite(est.position_enu_m)) or not self.slots:
             return
         slots = np.array([self.slots[i] for i in self.members])
@@ -184,9 +185,13 @@ class ClosedLoop:
             self.spec.replan,
             shift_m=float(np.linalg.norm(shift)),
             sigma_m=est.sqrt_trace_m,
-            settled=settled(self.judged, est.position_enu_m, est.sqrt_trace_m),
+            settled=settled(
+                None if self.judged is None else estimator.predict(self.judged, est.at_s),
+                est.position_enu_m,
+                est.sqrt_trace_m,
+            ),
         )
-        self.judged = np.array(est.position_enu_m, float)
+        self.judged = est.x
         if not go:
             return
         current = {
