@@ -1,10 +1,12 @@
 """The node as an asyncio service: its life, its task group, signals, and closing.
 
 One task group holds the planner's life (vehicle, join, epochs, store, upload), the
-status publisher and the signal watcher; the node then keeps reporting until it is
-stopped (SIGINT, SIGTERM or :meth:`Node.request_stop`). The transports come from
-factories, so the same node runs over Zenoh and MAVLink in the field, and in one
-process over the memory mesh in tests.
+status publisher, the signal watcher and the systemd watchdog; the node then keeps
+reporting until it is stopped (SIGINT, SIGTERM or :meth:`Node.request_stop`). The
+transports come from factories, so the same node runs over Zenoh and MAVLink in the
+field, and in one process over the memory mesh in tests. Under systemd
+(:mod:`.systemd`) it notifies ``READY=1`` once its mesh is open (its endpoints logged),
+its phase as ``STATUS=``, and ``STOPPING=1`` when it stops.
 """
 
 from __future__ import annotations
@@ -26,17 +28,23 @@ from planner.assemble import Epoch, build_epoch, build_schedule
 from planner.errors import PlannerError, ScenarioError
 from planner.plan.document import Commit, Plan, build_plan, plan_digest, store_plan
 from planner.runtime.node.epoch import EpochRunner, Outcome
+from planner.runtime.node.logs import listening_endpoints
 from planner.runtime.node.membership import Membership, join
 from planner.runtime.node.mesh import ScheduleLinks, mesh_config
 from planner.runtime.node.options import NodeOptions
 from planner.runtime.node.status import NodeStatus, StatusPublisher
-from planner.runtime.node.vehicle import VehicleAdapter, start_positions
+from planner.runtime.node.systemd import Notifier
+from planner.runtime.node.vehicle import VehicleAdapter, resume_check, start_positions
 from planner.scenario import Scenario
 
 log = logging.getLogger("parallax.node")
 
 EXIT_OK = 0
 EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+"""Bad input (scenario, configuration, option): set by the command line."""
+EXIT_CANNOT_REJOIN = 3
+"""Reserved for a node restarted after the commit that cannot rejoin its formation."""
 
 
 class Node:
@@ -49,6 +57,8 @@ class Node:
         vehicle_factory: opens the vehicle link; None plans without a vehicle.
         clock: the running event loop's clock (its timers bound every wait).
         signals: stop on SIGINT and SIGTERM (off for nodes sharing a process).
+        notifier: the systemd notifier (default: from ``$NOTIFY_SOCKET``, a no-op
+            without it).
         wall: the formation's common clock, that bearings are stamped with (default
             ``time.time``; the closed loop only).
     """
@@ -62,6 +72,7 @@ class Node:
         vehicle_factory: Callable[[], Any] | None = None,
         clock: Callable[[], float] = time.monotonic,
         signals: bool = True,
+        notifier: Notifier | None = None,
         wall: Callable[[], float] | None = None,
     ) -> None:
         if options.node_id not in scenario.uav_ids:
@@ -85,6 +96,8 @@ class Node:
         self._publisher = StatusPublisher(self.status, options.status_period_s)
         self._start_enu: list[float] | None = None
         self._ready: Epoch | None = None  # epoch 0, built while the others join
+        self.notifier = notifier if notifier is not None else Notifier()
+        self._notified_phase = ""
         self._wall = time.time if wall is None else wall
         self.localiser: Any = None  # .localiser.Localiser with [localisation]
         self.loop: Any = None  # .loop.ClosedLoop with [localisation]
@@ -104,6 +117,7 @@ class Node:
         try:
             async with asyncio.TaskGroup() as tg:
                 tg.create_task(self._watch_signals())
+                tg.create_task(self.notifier.watchdog(self._stop))
                 main = tg.create_task(self._life())
                 tg.create_task(self._publisher.run(self._refresh_status, self._info, self._stop))
                 await main
@@ -111,7 +125,9 @@ class Node:
                     await self._stop.wait()  # keep reporting status until told to stop
                 self._stop.set()
         finally:
+            self.notifier.stopping(f"stopping ({self.status.phase})")
             await self._close()
+            self.notifier.close()
         ok = self.status.error is None and self.status.committed
         if self.vehicle_expected:
             ok = ok and bool(self.status.verified)
@@ -135,6 +151,8 @@ class Node:
 
     async def _life_steps(self) -> None:
         own_position = await self._connect_vehicle()
+        if await self._resume():
+            return
         if self.options.position_source == "vehicle":
             if own_position is None:
                 raise PlannerError("position_source is 'vehicle' but no vehicle is configured")
@@ -168,9 +186,29 @@ class Node:
         self.status.phase = "connecting"
         return await self.vehicle.connect()
 
-    async def _join(self) -> bool:
-        """Open the mesh and wait for every member; False if stopped first."""
-        self.status.phase = "joining"
+    async def _resume(self) -> bool:
+        """A node restarted after its commit: if the vehicle flies the stored plan's
+        mission, leave it alone (no upload), report the plan as verified and keep
+        reporting; True then. False (plan anew) without a vehicle, without a stored
+        plan, or when the vehicle's mission is not the stored plan's."""
+        if self.vehicle is None:
+            return False
+        found = await resume_check(self.vehicle, self.options.state_dir, self.scenario.name)
+        if found is None:
+            return False
+        path, plan = found
+        self.plan, self.plan_path = plan, path
+        st = self.status
+        st.committed = st.verified = True
+        st.converged = True
+        st.x = None if plan.x is None else list(plan.x)
+        st.epoch = plan.commit.epoch if plan.commit is not None else 0
+        st.plan_digest = plan.commit.plan_digest if plan.commit is not None else None
+        st.phase = "verified"
+        await self._open_mesh()
+        return True
+
+    async def _open_mesh(self) -> tuple[MeshConfig, ScheduleLinks]:
         schedule = build_schedule(
             self.scenario, seed=self.options.seed, drop_probability=self.options.link_loss
         )
@@ -178,6 +216,18 @@ class Node:
         config = mesh_config(self.scenario, self.options, links)
         self.bus = bus = await asyncio.to_thread(self._bus_factory, config)
         bus.set_info(self._info())
+        self._log_endpoints()
+        others = len(config.members) - 1
+        joining = self.status.phase == "joining"
+        self.notifier.ready(f"joining: waiting for {others} members" if joining else "verified")
+        return config, links
+
+    async def _join(self) -> bool:
+        """Open the mesh and wait for every member; False if stopped first."""
+        self.status.phase = "joining"
+        config, links = await self._open_mesh()
+        bus = self.bus
+        assert bus is not None
         self.runner = EpochRunner(
             bus,
             self.options,
@@ -316,6 +366,26 @@ class Node:
 
     # -- reporting -------------------------------------------------------------------
 
+    def _log_endpoints(self) -> None:
+        """Where the node listens and whom it connects to (and, in a process of its own,
+        the TCP ports it really listens on, port 0 resolved)."""
+        o = self.options
+        bound = listening_endpoints() if self._signals else []
+        log.info(
+            "UAV %d: mesh listening on %s%s, connecting to %s",
+            self.me,
+            ", ".join(o.listen) or "(Zenoh configuration file)",
+            f" (bound {', '.join(bound)})" if bound else "",
+            ", ".join(o.connect) or "nobody (the others connect here)",
+        )
+
+    def _notify_phase(self) -> None:
+        st = self.status
+        if st.phase != self._notified_phase:
+            self._notified_phase = st.phase
+            text = st.phase if st.error is None else f"{st.phase}: {st.error}"
+            self.notifier.status(text)
+
     def _info(self) -> dict[str, Any]:
         """What the node answers on its info queryable (the ground station asks for it)."""
         return {
@@ -332,6 +402,7 @@ class Node:
 
     def _refresh_status(self) -> Bus | None:
         """Bring the traffic counters and the global cost up to date; the open bus."""
+        self._notify_phase()
         bus = self.bus
         if bus is None or bus.closed:
             return None
