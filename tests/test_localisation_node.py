@@ -3,6 +3,7 @@ node's own session, the estimate agreed through the authenticated statuses under
 garbage bearings counted, the leader's re-plan carried out by every node."""
 
 import dataclasses
+import json
 import math
 from pathlib import Path
 
@@ -90,3 +91,37 @@ def test_nodes_agree_on_the_emitter_and_replan_around_it(tmp_path):
     assert plan["epoch"] >= 1
     centre = np.array(plan["target_enu_m"])
     assert np.linalg.norm(centre[:2] - np.array(truth.enu_m[:2])) < 100.0
+
+
+def test_a_killed_node_survivors_agree_and_replan_without_it(tmp_path):
+    sc = _scenario()
+    truth = sc.localisation.simulator.emitter
+    form = Formation(sc, tmp_path, key=KEY, peer_timeout_s=2.0)
+    form.finished = False
+    rng = np.random.default_rng(5)
+    sensors = _sensors(form, truth, rng, 60.0)
+
+    async def script(f):
+        async def killer():
+            await f.until(lambda f: all(f.nodes[i].plan is not None for i in f.ids))
+            t = f.now + 20.0
+            await f.until(lambda f: f.now >= t)
+            f.kill(12)
+            f.nodes.pop(12)
+
+        import asyncio
+
+        await asyncio.gather(killer(), sensors(f))
+
+    form.run(until=lambda f: f.finished, script=script)
+    alive = [i for i in form.ids if i != 12]
+    assert all(form.status(i).members == alive for i in alive)
+    fields = {i: form.status(i).emitter for i in alive}
+    est = np.array([fields[i]["enu_m"] for i in alive])
+    sd = fields[1]["sqrt_trace_m"]
+    assert np.max(np.linalg.norm(est - est[0], axis=1)) < sd
+    assert np.linalg.norm(est[0] - truth.at(form.now)) < 5 * sd
+    # the leader re-planned without UAV 12 and every survivor carried it out
+    plans = [form.plan(i) for i in alive]
+    assert len({json.dumps(p["x"]) for p in plans}) == 1
+    assert 12 not in {u["id"] for u in plans[0]["uavs"]}

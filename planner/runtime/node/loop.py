@@ -100,6 +100,8 @@ class ClosedLoop:
         clock: Callable[[], float],
         position: Callable[[], Awaitable[np.ndarray | None]],
         upload: Callable[[Plan], Awaitable[None]],
+        neighbours: frozenset[int] = frozenset(),
+        peer_timeout_s: float = 3.0,
     ) -> None:
         self.scenario, self.me, self.status, self.bus = scenario, me, status, bus
         self.localiser = localiser
@@ -115,6 +117,10 @@ class ClosedLoop:
         self.plan_target = np.array(scenario.target_enu_m, float)
         self.slots: dict[int, np.ndarray] = {}
         self.judged: np.ndarray | None = None  # the state at the last judgement
+        self.neighbours = neighbours
+        self.peer_timeout_s = peer_timeout_s
+        self._absent: dict[int, float] = {}
+        self._force: str | None = None  # a re-plan the leader owes (a member was lost)
 
     def start_from(self, plan: Plan) -> None:
         """The first committed plan: where the UAVs are going."""
@@ -146,6 +152,7 @@ class ClosedLoop:
             if now >= next_position:
                 next_position = now + POSITION_PERIOD_S
                 await self._refresh_position()
+                self._check_members(now)
             if now >= next_judge and self.me == min(self.members):
                 next_judge = now + self.spec.decide_period_s
                 self._judge(now)
@@ -163,6 +170,29 @@ class ClosedLoop:
             self.status.position_enu_m = [float(v) for v in p]
             self.positions[self.me] = self.status.position_enu_m
 
+    def _check_members(self, now: float) -> None:
+        """Members whose liveliness is gone past the peer timeout are lost: a new push-sum
+        generation without them (their mass is gone) and, on the leader, a re-plan."""
+        alive = self.bus.alive()
+        for j in self.members:
+            if j == self.me or j in alive:
+                self._absent.pop(j, None)
+            else:
+                self._absent.setdefault(j, now)
+        lost = {j for j, t in self._absent.items() if now - t > self.peer_timeout_s}
+        if not lost:
+            return
+        self.members = tuple(j for j in self.members if j not in lost)
+        for j in lost:
+            self._absent.pop(j, None)
+        generation = len(self.scenario.uav_ids) - len(self.members)
+        degree = len([j for j in self.neighbours if j in self.members])
+        self.localiser.restart(self.members, degree, generation)
+        self.status.members = list(self.members)
+        self.judged = None
+        self._force = f"lost UAV {sorted(lost)}"
+        log.warning("UAV %d: lost %s; estimate generation %d", self.me, sorted(lost), generation)
+
     def _judge(self, now: float) -> None:
         estimator = self.localiser.estimator
         est = estimator.estimate(now + self.spec.plan_lead_s)
@@ -178,6 +208,7 @@ class ClosedLoop:
             self.spec.sigma_el_rad,
         )
         shift = horizontal_shift(self.plan_target, est.position_enu_m, self.scenario.basis[:, 2])
+        forced, self._force = self._force, None
         go, self.rule = decide(
             self.rule,
             now,
@@ -192,6 +223,9 @@ class ClosedLoop:
             ),
         )
         self.judged = est.x
+        if forced is not None:
+            go, gain = True, 0.0  # not the rule's: a member was lost
+            self.rule = ReplanState(last_s=now, count=self.rule.count + 1, armed=False)
         if not go:
             return
         current = {
@@ -204,12 +238,14 @@ class ClosedLoop:
             "members": list(self.members),
             "current": current,
             "at_s": float(now),
+            "reason": forced or "gain",
         }
         log.info(
-            "UAV %d: re-plan %d around %s (predicted GDOP gain %.3f)",
+            "UAV %d: re-plan %d around %s (%s, predicted GDOP gain %.3f)",
             self.me,
             self.done + 1,
             np.round(est.position_enu_m, 1).tolist(),
+            forced or "the rule",
             gain,
         )
 

@@ -325,6 +325,8 @@ class Node:
             self._wall,
             self._vehicle_position,
             self._upload_replan,
+            neighbours=frozenset(links.schedule.neighbours(self.me)),
+            peer_timeout_s=self.options.peer_timeout_s,
         )
         assert self.runner is not None
         self.runner.on_status = self.loop.on_status
