@@ -307,64 +307,16 @@ class Node:
     # -- the closed loop (docs/localisation.md) ------------------------------------------
 
     def _start_loop(self, bus: Bus, links: ScheduleLinks) -> None:
-        """Bearings in, the estimate's consensus in the statuses, the loop after commit."""
-        from planner.runtime.node.localiser import Localiser
-        from planner.runtime.node.loop import ClosedLoop
+        from planner.runtime.node.closing import attach_loop
 
-        members = sorted(self.scenario.uav_ids)
-        degree = len([j for j in links.schedule.neighbours(self.me) if j in members])
-        self.localiser = Localiser(self.scenario, self.me, members, degree, self._wall)
-        bus.subscribe_sensor(self.localiser.key, self.localiser.on_bearing)
-        self.loop = ClosedLoop(
-            self.scenario,
-            self.me,
-            self.status,
-            bus,
-            self.localiser,
-            self.options.overrides,
-            self._wall,
-            self._vehicle_position,
-            self._upload_replan,
-            neighbours=frozenset(links.schedule.neighbours(self.me)),
-            peer_timeout_s=self.options.peer_timeout_s,
-        )
-        assert self.runner is not None
-        self.runner.on_status = self.loop.on_status
-
-    async def _vehicle_position(self) -> np.ndarray | None:
-        if self.vehicle is None or self.vehicle.link is None:
-            return None
-        from planner.core.frames import geodetic_to_enu
-
-        try:
-            p = await asyncio.to_thread(self.vehicle.link.position, 2.0)
-        except Exception as exc:
-            raise PlannerError(str(exc)) from exc
-        return geodetic_to_enu(p.lat_deg, p.lon_deg, p.alt_amsl_m, self.scenario.origin)
-
-    async def _upload_replan(self, plan: Plan) -> None:
-        """A re-plan's mission: stored, uploaded, verified, started (with start_missions)."""
-        self.plan = plan
-        self.plan_path = store_plan(self.options.state_dir, self.scenario.name, self.me, plan)
-        if self.vehicle is None:
-            return
-        try:
-            items = await self.vehicle.upload(plan)
-        except PlannerError as exc:
-            log.error("UAV %d: re-plan upload failed: %s", self.me, exc)
-            self.status.verified = False
-            return
-        self.status.verified = True
-        log.info("UAV %d: re-plan mission of %d items uploaded and verified", self.me, items)
-        await self._start_mission()
+        attach_loop(self, bus, links)
 
     async def _start_mission(self) -> None:
-        if not self.options.start_missions or self.vehicle is None or self.vehicle.link is None:
+        if not self.options.start_missions:
             return
-        try:
-            await asyncio.to_thread(self.vehicle.link.start_mission, 2.0)
-        except Exception as exc:
-            log.warning("UAV %d: could not start the mission: %s", self.me, exc)
+        from planner.runtime.node.closing import start_mission
+
+        await start_mission(self)
 
     # -- reporting -------------------------------------------------------------------
 
