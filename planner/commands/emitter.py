@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import signal
+import sys
 from pathlib import Path
 
 from planner.apps.emitter import parse_emitter
@@ -51,6 +52,13 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     if not args.connect:
         raise ScenarioError("--connect", "give a node's Zenoh endpoint")
+    from links.mesh.errors import MeshConfigError, MeshError
+    from links.mesh.zenoh_bus import zenoh_config
+
+    try:
+        zenoh_config(connect=list(args.connect))
+    except MeshConfigError as exc:
+        raise ScenarioError("--connect", str(exc)) from None
     if args.rate is not None and not (0 < args.rate <= 100):
         raise ScenarioError("--rate", f"must be in (0, 100] Hz, got {args.rate}")
     stopped = []
@@ -68,5 +76,8 @@ def run(args: argparse.Namespace) -> int:
         sent = run_emitter(scenario, opts, stop=lambda: bool(stopped))
     except KeyboardInterrupt:
         return 0
+    except MeshError as exc:
+        print(f"parallax emitter: error: {exc}", file=sys.stderr)
+        return 1
     print(f"emitter: {sent} bearings published")
     return 0
