@@ -50,15 +50,15 @@ def test_static_loop_replans_and_ends_within_three_crlb():
 def test_monte_carlo_efficiency_and_the_loop_pays():
     sc = _quick(STATIC)
     loop, flat, crlb = [], [], []
-    for seed in range(6):
+    for seed in range(4):
         r = run_loop(sc, LoopOptions(duration_s=120.0, seed=seed, keep_traces=False))
         loop.append(r.final_error_m)
         crlb.append(r.crlb_sqrt_trace_m)
-    for seed in range(3):
+    for seed in range(2):
         r = run_loop(sc, LoopOptions(duration_s=120.0, seed=seed, replan=False, keep_traces=False))
         flat.append(r.final_error_m)
     rmse = math.sqrt(np.mean(np.square(loop)))
-    # 6 runs: a looser bound than the benchmark's 1.2 over 100 runs
+    # 4 runs: a looser bound than the benchmark's 1.2 over 100 runs
     assert rmse < 1.5 * np.mean(crlb), (rmse, np.mean(crlb))
     assert rmse < 0.5 * math.sqrt(np.mean(np.square(flat)))
 

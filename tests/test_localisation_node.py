@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from inprocess import Formation
+from test_localisation_swarm import _six
 
 from links.mesh.sensor import BearingReading, bearing_key, encode_bearing
 from planner.core import localisation as loc
@@ -21,8 +22,8 @@ KEY = b"k" * 32
 pytestmark = pytest.mark.slow
 
 
-def _scenario():
-    sc = load_scenario(SCENARIOS / "localise-19.toml")
+def _scenario(path=None):
+    sc = load_scenario(path or SCENARIOS / "localise-19.toml")
     spec = dataclasses.replace(
         sc.localisation,
         decide_period_s=2.0,
@@ -69,7 +70,7 @@ def _sensors(form, truth, rng, seconds, garbage_to=None):
 
 
 def test_nodes_agree_on_the_emitter_and_replan_around_it(tmp_path):
-    sc = _scenario()
+    sc = _scenario(_six(tmp_path))  # six UAVs: the same code paths, a third of the time
     truth = sc.localisation.simulator.emitter
     form = Formation(sc, tmp_path, key=KEY, link_loss=0.3)
     form.finished = False
@@ -87,7 +88,7 @@ def test_nodes_agree_on_the_emitter_and_replan_around_it(tmp_path):
     assert all(form.status(i).replans >= 1 for i in form.ids)
     digests = {form.status(i).plan_digest for i in form.ids}
     assert len(digests) == 1
-    plan = form.plan(7)
+    plan = form.plan(5)
     assert plan["epoch"] >= 1
     centre = np.array(plan["target_enu_m"])
     assert np.linalg.norm(centre[:2] - np.array(truth.enu_m[:2])) < 100.0

@@ -27,8 +27,8 @@ def _six(tmp_path):
     uavs = "".join(f"[[uavs]]{b}" for b in text.split("[[uavs]]")[1:7])
     tail = "[objective]" + text.split("[objective]", 1)[1]
     tail = tail.replace("replan_min_interval_s = 60.0", "replan_min_interval_s = 15.0")
-    tail = tail.replace("speed_h_mps = 15.0", "speed_h_mps = 100.0")
-    tail = tail.replace("speed_v_mps = 10.0", "speed_v_mps = 60.0")
+    tail = tail.replace("speed_h_mps = 15.0", "speed_h_mps = 150.0")
+    tail = tail.replace("speed_v_mps = 10.0", "speed_v_mps = 80.0")
     path = tmp_path / "localise-6.toml"
     path.write_text(
         head.replace('name = "localise-19"', 'name = "localise-6"')

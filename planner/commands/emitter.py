@@ -15,7 +15,13 @@ from planner.scenario import load_scenario
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", type=Path, required=True, metavar="FILE")
+    p.add_argument(
+        "--scenario",
+        type=Path,
+        required=True,
+        metavar="FILE",
+        help="scenario TOML with a [localisation] section",
+    )
     p.add_argument(
         "--connect",
         action="append",

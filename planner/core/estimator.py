@@ -21,6 +21,9 @@ from planner.core import localisation as loc
 from planner.core.sumconsensus import RunningPushSum, Total
 from planner.errors import GeometryError
 
+LIN_STEP_M = 300.0
+"""The most the point a node linearises its bearings about moves at once (metres)."""
+
 
 @dataclass(frozen=True)
 class EstimatorConfig:
@@ -116,6 +119,7 @@ class NodeEstimator:
             self.x = np.concatenate([pos, self.x[3:]])
             self.t_ref_s = float(now_s)
             self.folded = np.zeros(self.config.size)
+        self._lin_x = self.x.copy()
         self.consensus.restart(members, out_degree, generation, np.zeros(self.config.size))
         self._relinearise(now_s)
 
@@ -169,10 +173,17 @@ class NodeEstimator:
         return float(d @ d) > float(np.trace(self.cov[:3, :3]))
 
     def _relinearise(self, now_s: float) -> None:
-        self._lin_x = self.x.copy()
+        # a trust region: the linearisation point moves at most LIN_STEP_M at a time, so
+        # that an estimate thrown far along a line of sight (few bearings, an unmixed sum)
+        # does not linearise the node's bearings out there and feed that back
+        step = self.x - self._lin_x
+        far = float(np.linalg.norm(step[:3]))
+        if far > LIN_STEP_M:
+            step = step * (LIN_STEP_M / far)
+        self._lin_x = self._lin_x + step
         try:
             big_y, small_y = loc.information(
-                self.bearings, self.x, self.config.motion, self.t_ref_s
+                self.bearings, self._lin_x, self.config.motion, self.t_ref_s
             )
         except GeometryError:
             return  # a bearing straight below the estimate: keep the last contribution
