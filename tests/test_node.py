@@ -10,7 +10,6 @@ is deterministic, so the plans are compared bit for bit with the in-process simu
 from __future__ import annotations
 
 import asyncio
-import json
 from pathlib import Path
 
 import numpy as np
@@ -20,9 +19,10 @@ from pymavlink import mavutil
 
 from links.mavlink.items import deg_to_e7
 from links.mavlink.mock.config import Faults, MockConfig, Persona
+from links.mesh.body import encode_body
 from links.mesh.bus import MeshConfig
 from links.mesh.keys import MissionKeys
-from links.mesh.wire import WIRE_VERSION, Envelope, canonical
+from links.mesh.wire import MAX_MESSAGE_BYTES, WIRE_VERSION, frame
 from planner.assemble import Overrides, build_epoch, build_schedule
 from planner.core import dsspa
 from planner.core.frames import enu_to_geodetic
@@ -148,11 +148,11 @@ def test_a_lost_cut_vertex_is_replanned_around_over_the_repaired_graph(tmp_path)
 # -- hostile traffic ---------------------------------------------------------------------
 
 ENVELOPE_REASONS = (
+    "oversized",
     "garbage",
     "wrong_version",
     "wrong_mission",
     "non_member",
-    "bad_value",
     "forged",
 )
 
@@ -161,30 +161,23 @@ def _bad_envelopes(scenario: Scenario, uid: int) -> list[tuple[str, str, bytes]]
     """Messages on ``uid``'s keys that the mesh must refuse, with the reason expected."""
     keys = MissionKeys(scenario.name)
     state, status = keys.key("state", uid), keys.key("status", uid)
-    base = {
-        "v": WIRE_VERSION,
-        "mission": scenario.name,
-        "sender": uid,
-        "kind": "status",
-        "round": 0,
-        "seq": 1,
-        "body": {"phase": "planning"},
-    }
+    other = b"a key that is not the mission's"
+    base = {"mission": scenario.name, "sender": uid, "kind": "status", "round": 0, "seq": 1}
+    body = encode_body({"phase": "planning"})
+
+    def forged(key: bytes | None = other, **over: object) -> bytes:
+        return frame(**{**base, **over}, body=body, key=key)  # type: ignore[arg-type]
+
     return [
-        ("garbage", status, b"\xff\xfe not json at all"),
+        ("oversized", status, b"PX" + bytes(MAX_MESSAGE_BYTES)),
+        ("garbage", status, b"\xff\xfe not a message at all"),
         ("garbage", state, b'{"v": 1, "hello": 2}'),
-        ("wrong_version", status, canonical({**base, "v": WIRE_VERSION + 1})),
-        ("wrong_mission", status, canonical({**base, "mission": "another-mission"})),
-        ("non_member", status, canonical({**base, "sender": 999})),
-        ("bad_value", status, canonical({**base, "body": {"p": 0.5}}).replace(b"0.5", b"NaN")),
-        ("forged", status, canonical(base)),  # no tag while a key is set
-        ("forged", status, json.dumps({**base, "tag": "ab" * 32}).encode()),
+        ("wrong_version", status, forged(version=WIRE_VERSION + 1)),
+        ("wrong_mission", status, forged(mission="another-mission")),
+        ("non_member", status, forged(sender=999)),
+        ("forged", status, forged(None)),  # no tag while a key is set
+        ("forged", status, forged()),  # a tag under another key
     ]
-
-
-def _raw(env: Envelope) -> bytes:
-    """The bytes a sender put on the wire for ``env`` (canonical fields and its tag)."""
-    return canonical({**env.fields(), "tag": env.tag})
 
 
 def _member_bodies(scenario: Scenario, uid: int) -> tuple[dict, dict]:
@@ -231,7 +224,7 @@ def test_garbage_forged_replayed_and_foreign_messages_are_counted_and_ignored(tm
                     bus.publish("state", f.status(uid).round, malformed)
                     bus.publish("state", f.status(uid).round, stale)
                 for (uid, kind), env in captured.items():  # genuine and signed, sent again
-                    f.network.inject(MissionKeys(scenario.name).key(kind, uid), _raw(env))
+                    f.network.inject(MissionKeys(scenario.name).key(kind, uid), env.raw)
                 await asyncio.sleep(0.05)
             assert not any(f.status(i).committed for i in f.ids)  # all of it mid-run
         finally:
@@ -259,9 +252,10 @@ def test_garbage_forged_replayed_and_foreign_messages_are_counted_and_ignored(tm
 # -- membership ----------------------------------------------------------------------------
 
 
-def test_a_smaller_member_list_is_followed_and_the_node_left_out_fails_clearly(tmp_path):
-    """A member announces an epoch without UAV 6 (as if it had lost it): everyone else
-    follows and commits the simulation's plan of that epoch; UAV 6 stops with an error."""
+def test_a_smaller_member_list_while_its_member_is_still_heard_is_held_not_followed(tmp_path):
+    """Every other member announces an epoch without UAV 6 (as a compromised member or a
+    confused one could): UAV 6 still beats, nobody has found it silent and no majority
+    plans without it, so nobody follows; everyone commits the clean plan of all six."""
     scenario = load_scenario(SCENARIOS / "paper-exp1.toml")
     left_out = 6
     members = sorted(i for i in scenario.uav_ids if i != left_out)
@@ -277,9 +271,36 @@ def test_a_smaller_member_list_is_followed_and_the_node_left_out_fails_clearly(t
             bus.publish("state", 0, StateMessage(msg, epoch.members).to_body())
 
     form = Formation(scenario, tmp_path, key=KEY, round_period_s=0.02)
+    form.run(until=lambda f: f.all_phase("committed"), script=announce)
+    expected = run_scenario(scenario, record=False).result
+    assert expected.x is not None
+    neighbours = build_schedule(scenario).neighbours
+    for uid in form.ids:
+        plan = form.plan(uid)
+        assert _x(plan) == _as_floats(expected.x), uid
+        assert plan["members"] == list(form.ids) and plan["epoch"] == 0
+        heard = len([j for j in neighbours(uid) if j != left_out])
+        assert form.status(uid).rejected["unconfirmed_epoch"] == heard, uid
+    assert form.exit_codes == dict.fromkeys(form.ids, EXIT_OK)
+
+
+def test_a_member_nobody_hears_is_planned_without_and_told_so_by_the_majority(tmp_path):
+    """UAV 6's sending side fails (it still hears the others): they find it silent and
+    re-plan without it; UAV 6 sees a majority plan without it and stops with one line."""
+    scenario = load_scenario(SCENARIOS / "paper-exp1.toml")
+    left_out = 6
+    members = sorted(i for i in scenario.uav_ids if i != left_out)
+
+    async def cut(f: Formation) -> None:
+        await f.until(lambda f: all(f.status(i).round >= 3 for i in f.ids))
+        assert f.network is not None
+        for j in members:
+            f.network.set_loss(left_out, j, 1.0)
+
+    form = Formation(scenario, tmp_path, key=KEY, round_period_s=0.05, peer_timeout_s=1.5)
     form.run(
         until=lambda f: f.all_phase("committed", ids=members) and f.all_phase("failed", ids=[6]),
-        script=announce,
+        script=cut,
     )
     expected = _epoch_run(scenario, members, 1)
     assert expected.x is not None
@@ -287,7 +308,6 @@ def test_a_smaller_member_list_is_followed_and_the_node_left_out_fails_clearly(t
         plan = form.plan(uid)
         assert _x(plan) == _as_floats(expected.x), uid
         assert plan["members"] == members and plan["epoch"] == 1
-        assert form.status(uid).commit_round == expected.states[uid].agreement.commit_round
     st = form.status(left_out)
     assert st.error == f"UAV {left_out} was left out of the formation by its peers"
     assert not (form.state_dir / f"{scenario.name}-uav{left_out}-plan.json").exists()
@@ -326,6 +346,34 @@ def test_a_stop_while_planning_ends_every_node_without_a_plan(tmp_path):
     assert not form.state_dir.exists() or not any(form.state_dir.iterdir())
 
 
+def test_a_stop_right_after_a_replan_stores_and_uploads_nothing(tmp_path):
+    """SIGTERM (request_stop) as the survivors start the epoch without a killed member:
+    no node stores a plan of either epoch, none uploads, all stop cleanly."""
+    scenario = load_scenario(SCENARIOS / "altitude-exp1.toml")
+    vehicles = {uid: _mock(uid, scenario) for uid in scenario.uav_ids}
+    victim = 3
+    survivors = [i for i in scenario.uav_ids if i != victim]
+
+    async def kill_then_stop(f: Formation) -> None:
+        await f.until(lambda f: all(f.status(i).round >= 3 for i in f.ids))
+        f.kill(victim)
+        await f.until(lambda f: any(f.status(i).epoch == 1 for i in survivors))
+        for uid in survivors:
+            f.nodes[uid].request_stop()
+
+    form = Formation(scenario, tmp_path, vehicles=vehicles, round_period_s=0.05, peer_timeout_s=1.0)
+    form.run(
+        until=lambda f: all(f.exit_codes.get(i) is not None for i in survivors),
+        script=kill_then_stop,
+    )
+    for uid in survivors:
+        st = form.status(uid)
+        assert st.phase == "stopped" and st.error is None and not st.committed, uid
+        assert form.exit_codes[uid] == EXIT_FAILED
+        assert form.vehicles[uid].autopilot.user_items == [], uid
+    assert not form.state_dir.exists() or not any(form.state_dir.iterdir())
+
+
 def test_round_pacing_sets_the_round_rate_and_never_changes_the_plan(tmp_path):
     scenario = load_scenario(SCENARIOS / "altitude-exp1.toml")
     period = 0.1
@@ -335,13 +383,18 @@ def test_round_pacing_sets_the_round_rate_and_never_changes_the_plan(tmp_path):
         form.run(until=lambda f: f.all_phase("committed"))
         runs[paced] = form
     expected = run_scenario(scenario, link_loss=0.1, record=False).result.x
+    # the nodes open their buses in worker threads, so which of them sees all the others
+    # at its first look (and which one poll later) is up to the threads; once the last
+    # has joined, unpaced rounds take no (virtual) time at all
+    all_joined = max(runs[0.0].status(uid).joined_s for uid in scenario.uav_ids)
     for uid in scenario.uav_ids:
         fast, slow = runs[0.0].status(uid), runs[period].status(uid)
         assert _x(runs[0.0].plan(uid)) == _x(runs[period].plan(uid)) == _as_floats(expected)
-        assert fast.committed_s == fast.joined_s  # unpaced: no (virtual) time passes
+        assert fast.committed_s == all_joined  # unpaced: no (virtual) time passes
         rounds = slow.round  # rounds this node stepped, each at least one period long
-        elapsed = slow.committed_s - slow.joined_s
-        assert (slow.commit_round - 1) * period <= elapsed <= rounds * period + 1e-9, uid
+        slow_joined = max(runs[period].status(j).joined_s for j in scenario.uav_ids)
+        assert slow.committed_s - slow.joined_s >= (slow.commit_round - 1) * period, uid
+        assert slow.committed_s - slow_joined <= rounds * period + 1e-9, uid
 
 
 def _mock(uid: int, scenario: Scenario, **faults: object) -> MockConfig:

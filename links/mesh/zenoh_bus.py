@@ -20,10 +20,8 @@ from a callback with a message built in memory, which is the pattern Zenoh inten
 
 from __future__ import annotations
 
-import ipaddress
 import json
 import logging
-import re
 import threading
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
@@ -31,29 +29,18 @@ from pathlib import Path
 import zenoh
 
 from links.mesh.bus import Bus, MeshConfig
+from links.mesh.endpoints import ENDPOINT_RE as _ENDPOINT_RE
+from links.mesh.endpoints import is_loopback_endpoint
 from links.mesh.errors import MeshConfigError, MeshError
 from links.mesh.keys import PUBLISHED_KINDS
-from links.mesh.wire import VECTOR_KINDS
+from links.mesh.wire import MAX_MESSAGE_BYTES, VECTOR_KINDS
 
 log = logging.getLogger(__name__)
 
 LOOPBACK_LISTEN = "tcp/127.0.0.1:0"
-_ENDPOINT_RE = re.compile(r"(tcp|udp|tls|quic)/(\[[0-9a-fA-F:.]+\]|[^:/\[\]]+):(\d{1,5})")
-
-
-def is_loopback_endpoint(endpoint: str) -> bool:
-    """True if ``endpoint`` is ``<proto>/<loopback address>:<port>`` (127.0.0.0/8, ::1).
-
-    Host names (even ``localhost``) are not accepted: they may resolve elsewhere.
-    """
-    m = _ENDPOINT_RE.fullmatch(endpoint)
-    if m is None:
-        return False
-    host = m.group(2).strip("[]")
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
+ZENOH_MAX_MESSAGE_BYTES = 4 * MAX_MESSAGE_BYTES
+"""The largest message Zenoh reassembles (its default is 1 GiB); the wire's own cap is
+checked again on every payload, before it is copied."""
 
 
 def _check_endpoints(field: str, endpoints: Sequence[str], allow_non_loopback: bool) -> list[str]:
@@ -112,6 +99,8 @@ def zenoh_config(
     connect_eps = _check_endpoints("connect", list(connect), allow_non_loopback)
     settings = {
         "mode": json.dumps("peer"),
+        # Zenoh itself refuses to reassemble anything much larger than a message may be
+        "transport/link/rx/max_message_size": json.dumps(ZENOH_MAX_MESSAGE_BYTES),
         "scouting/multicast/enabled": "false",
         "listen/endpoints": json.dumps(listen_eps),
         "connect/endpoints": json.dumps(connect_eps),
@@ -157,9 +146,13 @@ class ZenohBus(Bus):
             if sample.kind != zenoh.SampleKind.PUT:
                 return
             try:
+                size = len(sample.payload)
+                if size > inbox.max_bytes:  # not even copied into Python
+                    inbox.refuse_oversized(size)
+                    return
                 inbox.offer(sample.payload.to_bytes(), str(sample.key_expr))
-            except Exception:  # never raise into Zenoh's thread; offer() should not raise
-                log.exception("dropping a sample on %s", sample.key_expr)
+            except Exception as exc:  # never raise into Zenoh's thread (offer does not)
+                log.debug("dropping a sample: %s", type(exc).__name__)
 
         def on_alive(sample: zenoh.Sample) -> None:
             try:

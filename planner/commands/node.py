@@ -29,13 +29,15 @@ if TYPE_CHECKING:
 KEY_ENV = "PARALLAX_MISSION_KEY"
 EXIT_CODES = """\
 exit status:
-  0  the node committed a plan (and, with a vehicle, uploaded and verified its mission,
-     or, restarted, found the vehicle holding its stored plan's mission and left it
-     alone) and was then stopped by SIGINT/SIGTERM
+  0  the node committed a plan (and, with a vehicle, uploaded and verified its mission;
+     or, started again, resumed its stored plan or adopted the formation's) and was
+     then stopped by SIGINT/SIGTERM
   1  runtime failure: no vehicle or no fix in time, peers missing, left out of the
      formation, upload refused or not verified (the reason is logged as an ERROR line)
-  2  bad input: scenario, node configuration, option or vehicle URL (one line naming it)
-  3  reserved: a node restarted after the commit that cannot rejoin its formation
+  2  bad input: scenario, node configuration, option or vehicle URL, no mission key on
+     non-loopback endpoints without --insecure (one line naming it)
+  3  started again, it cannot rejoin: its formation plans already, or committed a plan
+     without it (one line; do not restart it: RestartPreventExitStatus=3)
   130  interrupted (Ctrl-C) before the node started"""
 """The node's exit statuses, shown by ``parallax node --help``."""
 
@@ -100,6 +102,19 @@ def configure(p: argparse.ArgumentParser) -> None:
         type=Path,
         metavar="FILE",
         help=f"mission key as hex (≥ 32 digits); or set ${KEY_ENV}",
+    )
+    p.add_argument(
+        "--identity",
+        type=Path,
+        metavar="FILE",
+        help="this member's Ed25519 private key, 64 hex digits (with --roster: every "
+        "message is signed by its sender; default: none)",
+    )
+    p.add_argument(
+        "--roster",
+        type=Path,
+        metavar="FILE",
+        help='every member\'s public key, JSON {"<id>": "<hex>"} (default: none)',
     )
     p.add_argument(
         "--state-dir",
@@ -179,6 +194,13 @@ def configure(p: argparse.ArgumentParser) -> None:
         "default: a pilot starts them)",
     )
     p.add_argument(
+        "--insecure",
+        action="store_true",
+        default=None,
+        help="run without a mission key on non-loopback endpoints (anyone on the network "
+        "could then steer the formation; default: refused)",
+    )
+    p.add_argument(
         "--log-level",
         default="INFO",
         choices=("DEBUG", "INFO", "WARNING", "ERROR"),
@@ -203,6 +225,8 @@ _CONFIG_KEYS = {
     "altitude_frame": "str",
     "position_source": "str",
     "key_file": "str",
+    "identity": "str",
+    "roster": "str",
     "state_dir": "str",
     "objective": "str",
     "link_loss": "float",
@@ -214,6 +238,7 @@ _CONFIG_KEYS = {
     "max_rounds": "int",
     "zenoh_config_file": "str",
     "allow_non_loopback": "bool",
+    "insecure": "bool",
     "ready_timeout_s": "float",
     "source_system": "int",
     "source_component": "int",
@@ -231,7 +256,7 @@ def read_node_config(path: Path) -> dict[str, Any]:
     out = {key: table.get(key, kind) for key, kind in _CONFIG_KEYS.items() if table.has(key)}
     table.done()
     base = path.parent
-    for key in ("scenario", "key_file", "state_dir", "zenoh_config_file"):
+    for key in ("scenario", "key_file", "identity", "roster", "state_dir", "zenoh_config_file"):
         if key in out:
             out[key] = (base / out[key]).resolve()
     return out
@@ -260,6 +285,21 @@ def read_key(path: Path | None) -> bytes | None:
     return key
 
 
+def _identity(identity: Any, roster: Any) -> dict[str, Any]:
+    """The member identity and the roster from their files (both, or neither)."""
+    from links.mesh.errors import MeshConfigError
+    from links.mesh.identity import read_identity, read_roster
+
+    if (identity is None) != (roster is None):
+        raise ScenarioError("--roster" if roster is None else "--identity", "give both or neither")
+    if identity is None:
+        return {}
+    try:
+        return {"identity": read_identity(Path(identity)), "roster": read_roster(Path(roster))}
+    except MeshConfigError as exc:
+        raise ScenarioError(exc.field, exc.reason) from None
+
+
 def options_from_args(args: argparse.Namespace) -> tuple[Path, NodeOptions]:
     merged: dict[str, Any] = read_node_config(args.config) if args.config else {}
     for key in _CONFIG_KEYS:
@@ -271,6 +311,7 @@ def options_from_args(args: argparse.Namespace) -> tuple[Path, NodeOptions]:
     if "id" not in merged:
         raise ScenarioError("--id", "is required (or id in --config)")
     key = read_key(Path(merged.pop("key_file")) if "key_file" in merged else None)
+    merged.update(_identity(merged.pop("identity", None), merged.pop("roster", None)))
     scenario_path = Path(merged.pop("scenario"))
     node_id = merged.pop("id")
     for k in ("listen", "connect"):
@@ -286,8 +327,32 @@ def options_from_args(args: argparse.Namespace) -> tuple[Path, NodeOptions]:
         raise ScenarioError("round_period_s", f"must be ≥ 0, got {merged['round_period_s']}")
     if "link_loss" in merged and not 0.0 <= merged["link_loss"] < 1.0:
         raise ScenarioError("link_loss", f"must be in [0, 1), got {merged['link_loss']}")
+    if "identity" in merged:
+        from links.mesh.identity import public_bytes
+
+        if merged["roster"].get(node_id) != public_bytes(merged["identity"]):
+            raise ScenarioError("--identity", f"is not the key the roster gives for UAV {node_id}")
     check_vehicle_options(merged)
+    insecure = bool(merged.pop("insecure", False))
+    if key is None and not insecure and _beyond_loopback(merged):
+        raise ScenarioError(
+            "--key-file",
+            "a node on non-loopback endpoints needs a mission key (--key-file or "
+            f"${KEY_ENV}); pass --insecure to run without one",
+        )
     return scenario_path, NodeOptions(node_id=node_id, key=key, **merged)
+
+
+def _beyond_loopback(merged: dict[str, Any]) -> bool:
+    """Whether the node may talk beyond loopback: a Zenoh file, or endpoints allowed."""
+    from links.mesh.endpoints import is_loopback_endpoint
+
+    endpoints = [*merged.get("listen", ()), *merged.get("connect", ())]
+    return (
+        bool(merged.get("allow_non_loopback"))
+        or merged.get("zenoh_config_file") is not None
+        or not all(is_loopback_endpoint(ep) for ep in endpoints)
+    )
 
 
 def check_vehicle_options(merged: dict[str, Any]) -> None:

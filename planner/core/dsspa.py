@@ -67,6 +67,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from planner.core import agreement as ag
+from planner.core import validation
 from planner.core.message import FISHER_SIZE, Message, Share
 from planner.core.nodestate import (
     DsspaConfig,
@@ -177,7 +178,8 @@ def fuse(state: NodeState, inbox: Iterable[Message], round: int, *, problem: Pro
 
 def relinearise(fused: Fused, round: int, *, problem: Problem, config: DsspaConfig) -> Fused:
     """A new model at v_i in a refresh round if the copy has drifted more than
-    ``config.refresh`` from the anchor of the node's model (else ``fused`` unchanged)."""
+    ``config.refresh`` from the anchor of the node's model (else ``fused`` unchanged; also
+    when the new model is not finite, :attr:`LocalModel.usable`)."""
     model = fused.state.model
     if (
         model is None
@@ -186,6 +188,8 @@ def relinearise(fused: Fused, round: int, *, problem: Problem, config: DsspaConf
     ):
         return fused
     new = LocalModel.at(problem, fused.state.id, fused.v, scale=config.alpha0)
+    if not new.usable:  # a degenerate point: keep descending with the model it has
+        return fused
     state = replace(fused.state, model=new, refreshed=fused.state.refreshed + 1)
     return replace(fused, state=state)
 
@@ -324,6 +328,7 @@ def _agree(
         converged=converged,
         leader=config.leader,
         isolated=round - heard > config.hold_rounds,
+        check=lambda p: validation.check(problem, p, x, config.min_separation_m, converged),
     )
 
 

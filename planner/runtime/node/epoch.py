@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import asyncio
 import logging
-from collections.abc import Callable, Iterable
+from collections import deque
+from collections.abc import Callable, Iterable, Mapping
 from enum import Enum
 from typing import Any
 
@@ -23,13 +24,14 @@ import numpy as np
 from links.mesh.bus import Bus
 from links.mesh.wire import Envelope
 from planner.assemble import Epoch
-from planner.core import dsspa
+from planner.core import dsspa, validation
 from planner.core.message import StateMessage
 from planner.errors import PlannerError
 from planner.plan.document import plan_digest
 from planner.runtime.node.membership import Membership, Verdict
 from planner.runtime.node.mesh import LISTENED_KINDS, ScheduleLinks, publish_state
 from planner.runtime.node.options import NodeOptions
+from planner.runtime.node.proposals import ProposalSeals
 from planner.runtime.node.status import FINISHED_PHASES, NodeStatus
 from planner.runtime.node.timing import pause
 from planner.runtime.rounds import RoundBook
@@ -38,6 +40,8 @@ log = logging.getLogger("parallax.node")
 
 RECEIVE_SLICE_S = 0.05
 """Longest single wait for messages (the stop event is looked at in between)."""
+HELD_MESSAGES = 256
+"""Most messages of a smaller, not yet confirmed epoch kept for when it is confirmed."""
 
 
 class Outcome(Enum):
@@ -57,6 +61,8 @@ class EpochRunner:
         epoch: the epoch being run (or last run).
         last_x: this node's copy and target estimate after its last step.
         malformed, stale_epoch: state messages refused by the node (counted in status).
+        unconfirmed_epoch: state messages of a smaller member list that this node could
+            not (yet) confirm: held, and followed only once their lost members are.
     """
 
     def __init__(
@@ -78,13 +84,25 @@ class EpochRunner:
         self.links = links
         self.clock = clock
         self.stop = stop
+        self.seals = (
+            None
+            if options.identity is None or options.roster is None
+            else ProposalSeals(bus.config.mission, self.me, options.identity, options.roster)
+        )
         self.commit_state: dsspa.NodeState | None = None
         self.epoch: Epoch | None = None
         self.last_x: tuple[np.ndarray, np.ndarray] | None = None
         self.malformed = 0
         self.stale_epoch = 0
+        self.unconfirmed_epoch = 0
+        self.too_early = 0  # of the epochs before this one
+        self._plan_rejected: dict[str, int] = {}  # of the epochs before this one
+        self._plan_now: Mapping[str, int] = {}
+        self._book: RoundBook | None = None
         self._carry: list[Envelope] = []
-        self._last_heard: dict[int, float] = {}
+        self._held: deque[Envelope] = deque(maxlen=HELD_MESSAGES)
+        self._views: dict[int, tuple[int, ...]] = {}
+        self._since = 0.0
         self.on_status: Callable[[int, dict[str, Any]], None] | None = None
         """Also told every status heard (the closed loop's estimate consensus)."""
 
@@ -93,6 +111,12 @@ class EpochRunner:
         out = dict(self.bus.rejections())
         out["malformed_body"] = self.malformed
         out["stale_epoch"] = self.stale_epoch
+        out["unconfirmed_epoch"] = self.unconfirmed_epoch
+        out["plan_signature"] = 0 if self.seals is None else self.seals.rejected
+        out["too_early"] = self.too_early + (0 if self._book is None else self._book.too_early)
+        for reason in validation.REASONS:  # proposals refused by the checks, all epochs
+            got = self._plan_rejected.get(reason, 0) + self._plan_now.get(reason, 0)
+            out[f"plan_{reason}"] = got
         return out
 
     def global_cost(self) -> float | None:
@@ -116,16 +140,19 @@ class EpochRunner:
         for t in range(1, epoch.max_rounds):
             if self.stop.is_set():
                 return Outcome.STOPPED
-            publish_state(self.bus, self.status, epoch, msg)
+            publish_state(self.bus, self.status, epoch, msg, seals=self.seals)
             started = self.clock()
             outcome = await self._gather(epoch, book, t)
             if outcome is not None:
                 return outcome
+            if self.stop.is_set():  # peers that stop too fall silent: no re-plan now
+                return Outcome.STOPPED
             if self._lose_silent(epoch, book):
+                self._carry = list(self._held)
                 return Outcome.REPLAN
             left = self.options.round_period_s - (self.clock() - started)
-            if left > 0:
-                await pause(self.stop, left)
+            if left > 0 and await pause(self.stop, left):
+                return Outcome.STOPPED
             inbox = book.inbox(t)
             heard_at.update((m.sender, t) for m in inbox)
             state, msg = dsspa.step(state, inbox, t, problem=problem, config=config)
@@ -136,7 +163,7 @@ class EpochRunner:
                 self.status.committed_s = self.clock()
             if committed and book.done():
                 # a last message, marked final, so that no neighbour waits for us again
-                publish_state(self.bus, self.status, epoch, msg, final=True)
+                publish_state(self.bus, self.status, epoch, msg, final=True, seals=self.seals)
                 return Outcome.COMMITTED
         raise PlannerError(no_commit_message(book.neighbours, heard_at, epoch))
 
@@ -154,31 +181,40 @@ class EpochRunner:
         self.links.follow(epoch.schedule)
         neighbours = [j for j in epoch.schedule.neighbours(me) if j in epoch.members]
         self.bus.listen_to(neighbours, LISTENED_KINDS)  # new neighbours after a re-plan
-        now = self.clock()
-        self._last_heard = {j: now for j in epoch.members}
-        return RoundBook(me, neighbours, epoch.schedule)
+        self._since = self.clock()
+        self._held.clear()
+        self._views = {}
+        if self._book is not None:
+            self.too_early += self._book.too_early
+        for reason, n in self._plan_now.items():
+            self._plan_rejected[reason] = self._plan_rejected.get(reason, 0) + n
+        self._plan_now = {}
+        self._book = RoundBook(me, neighbours, epoch.schedule)
+        return self._book
 
     async def _gather(self, epoch: Epoch, book: RoundBook, t: int) -> Outcome | None:
         """Receive until round t's expected messages are in, or the round times out."""
         book.begin(t)
         deadline = self.clock() + self.options.round_timeout_s
         while not book.complete(t):
+            if self.stop.is_set():
+                return Outcome.STOPPED
             left = deadline - self.clock()
-            if left <= 0 or self.stop.is_set():
+            if left <= 0:
                 self.status.timeouts += 1
                 return None
             envs = await self.bus.areceive(min(left, RECEIVE_SLICE_S))
             outcome = self._absorb(envs, epoch, book)
+            if outcome is None and self._held and self._lose_silent(epoch, book):
+                self._carry = list(self._held)  # the smaller epoch held is confirmed now
+                outcome = Outcome.REPLAN
             if outcome is not None:
                 return outcome
         return None
 
     def _absorb(self, envs: list[Envelope], epoch: Epoch, book: RoundBook) -> Outcome | None:
         """File received envelopes; return REPLAN/EXCLUDED on a membership change."""
-        now = self.clock()
         for k, env in enumerate(envs):
-            if env.sender in self._last_heard:
-                self._last_heard[env.sender] = now
             if env.kind == "status":
                 _note_status(book, env.sender, env.body, epoch)
                 if self.on_status is not None:
@@ -186,22 +222,31 @@ class EpochRunner:
             elif env.kind == "state":
                 outcome = self._state(env, epoch, book)
                 if outcome is not None:
-                    self._carry = list(envs[k:])  # the new epoch's first messages
+                    rest = envs[k + 1 :] if outcome is Outcome.REPLAN else envs[k:]
+                    self._carry = [*self._held, *rest]  # the new epoch's first messages
                     return outcome
         return None
 
     def _state(self, env: Envelope, epoch: Epoch, book: RoundBook) -> Outcome | None:
         try:
-            sm = StateMessage.from_body(env.sender, env.round, env.body)
+            sm = StateMessage.from_body(env.sender, env.round, self._unseal(env.body))
         except (ValueError, TypeError, KeyError):
             self.malformed += 1
             return None
         verdict = self.membership.judge(sm.epoch, epoch.members)
+        if verdict is not Verdict.SAME:
+            self._views[env.sender] = sm.epoch
         if verdict is Verdict.EXCLUDED:
-            return Outcome.EXCLUDED
-        if verdict is Verdict.FOLLOW:  # they lost someone we have not yet
-            self.membership.follow(sm.epoch, env.sender)
-            return Outcome.REPLAN
+            if self.me in self.membership.reported_lost(epoch.members, self._all_views()):
+                return Outcome.EXCLUDED
+            self.unconfirmed_epoch += 1
+            return None
+        if verdict is Verdict.FOLLOW:  # they lost someone: follow once confirmed here too
+            self._held.append(env)
+            if self._lose_silent(epoch, book):
+                return Outcome.REPLAN
+            self.unconfirmed_epoch += 1
+            return None
         if verdict is Verdict.STALE:
             self.stale_epoch += 1
         elif len(sm.message.x) != epoch.problem.dim:
@@ -210,25 +255,51 @@ class EpochRunner:
             book.file(sm.message, final=sm.final)
         return None
 
+    def _all_views(self) -> dict[int, tuple[int, ...]]:
+        """Each member's member list: its latest heartbeat, or a later state message."""
+        views: dict[int, tuple[int, ...]] = {}
+        for sender, env in self.bus.latest("beat").items():
+            members = env.body.get("members")
+            if isinstance(members, list) and all(type(m) is int for m in members):
+                views[sender] = tuple(members)
+        views.update(self._views)
+        return views
+
+    def _unseal(self, body: dict[str, Any]) -> dict[str, Any]:
+        """The body with its proposal's signature checked (against the member list the
+        message names) and taken off; without identities, the body as it is."""
+        members = body.get("epoch")
+        if self.seals is None or not isinstance(members, list):
+            return body
+        if not all(type(m) is int for m in members):
+            return body
+        return self.seals.open(body, tuple(members))
+
     def _lose_silent(self, epoch: Epoch, book: RoundBook) -> bool:
-        """Drop the members lost by now; True if there were any."""
-        lost = self.membership.silent(
+        """Drop the members lost by now (silent here, or reported lost by a majority);
+        True if there were any."""
+        silent = self.membership.silent(
             epoch.members,
             self.bus.alive(),
-            self._last_heard,
+            self.bus.last_heard(),
             self.clock(),
             neighbours=book.neighbours,
             peer_timeout_s=self.options.peer_timeout_s,
             round_timeout_s=self.options.round_timeout_s,
+            since=self._since,
         )
+        reported = self.membership.reported_lost(epoch.members, self._all_views()) - {self.me}
+        lost = silent | reported
         if not lost:
             return False
         self.membership.lose(lost)
-        log.warning("UAV %d: lost members %s; re-planning", self.me, sorted(lost))
+        how = "silent" if not reported - silent else "reported lost by a majority"
+        log.warning("UAV %d: lost members %s (%s); re-planning", self.me, sorted(lost), how)
         return True
 
     def _report(self, epoch: Epoch, state: dsspa.NodeState, t: int) -> None:
         st = self.status
+        self._plan_now = state.agreement.rejected
         st.round = t
         st.local_cost = state.local_cost
         self.last_x = (state.x, dsspa.node_target(state))
