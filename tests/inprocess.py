@@ -133,6 +133,7 @@ class Formation:
             vehicle_factory=self._vehicle_factory(uid),
             clock=self.loop.time,
             signals=False,
+            wall=self.loop.time,
         )
 
     def start_again(self, uid: int) -> None:

@@ -361,9 +361,7 @@ def test_a_stop_right_after_a_replan_stores_and_uploads_nothing(tmp_path):
         for uid in survivors:
             f.nodes[uid].request_stop()
 
-    form = Formation(
-        scenario, tmp_path, vehicles=vehicles, round_period_s=0.05, peer_timeout_s=1.0
-    )
+    form = Formation(scenario, tmp_path, vehicles=vehicles, round_period_s=0.05, peer_timeout_s=1.0)
     form.run(
         until=lambda f: all(f.exit_codes.get(i) is not None for i in survivors),
         script=kill_then_stop,

@@ -186,6 +186,14 @@ def configure(p: argparse.ArgumentParser) -> None:
         "interface (default: refused)",
     )
     p.add_argument(
+        "--start-missions",
+        dest="start_missions",
+        action="store_true",
+        default=None,
+        help="start every uploaded mission (the closed loop's demo with mock vehicles; "
+        "default: a pilot starts them)",
+    )
+    p.add_argument(
         "--insecure",
         action="store_true",
         default=None,
@@ -237,6 +245,7 @@ _CONFIG_KEYS = {
     "heading": "str",
     "boresight_deg": "float",
     "log_format": "str",
+    "start_missions": "bool",
 }
 
 

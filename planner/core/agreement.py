@@ -201,9 +201,7 @@ def update(
         committed, commit_round = best, round
     if committed is not None and best != committed:
         conflict = True
-    return AgreementState(
-        proposal, best, best_since, committed, commit_round, conflict, rejected
-    )
+    return AgreementState(proposal, best, best_since, committed, commit_round, conflict, rejected)
 
 
 def _checked(

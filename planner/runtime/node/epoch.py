@@ -103,6 +103,8 @@ class EpochRunner:
         self._held: deque[Envelope] = deque(maxlen=HELD_MESSAGES)
         self._views: dict[int, tuple[int, ...]] = {}
         self._since = 0.0
+        self.on_status: Callable[[int, dict[str, Any]], None] | None = None
+        """Also told every status heard (the closed loop's estimate consensus)."""
 
     def rejections(self) -> dict[str, int]:
         """The mesh's rejections and the node's own."""
@@ -216,6 +218,8 @@ class EpochRunner:
         for k, env in enumerate(envs):
             if env.kind == "status":
                 _note_status(book, env.sender, env.body, epoch)
+                if self.on_status is not None:
+                    self.on_status(env.sender, env.body)
             elif env.kind == "state":
                 outcome = self._state(env, epoch, book)
                 if outcome is not None:

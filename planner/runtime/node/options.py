@@ -45,6 +45,8 @@ class NodeOptions:
         heading: the yaw at the slot: ``hold``, ``target`` or degrees from true north.
         boresight_deg: the bearing sensor's boresight, degrees clockwise from the nose.
         log_format: ``auto``, ``text``, ``journal`` or ``json`` (see ``node/logs.py``).
+        start_missions: start each uploaded mission (MAV_CMD_MISSION_START): the closed
+            loop's demo with mock vehicles; off by default (a pilot starts missions).
     """
 
     node_id: int
@@ -75,6 +77,7 @@ class NodeOptions:
     heading: str = "hold"
     boresight_deg: float = 0.0
     log_format: str = "auto"
+    start_missions: bool = False
 
     @property
     def overrides(self) -> Overrides:

@@ -47,9 +47,7 @@ class Restarts:
         neighbours hear it), and its mission is left alone if the vehicle holds it, else
         uploaded again and verified; True then. False (plan anew, the reason logged)
         without a stored plan that checks out."""
-        found, why = rejoin.stored(
-            self.options.state_dir, self.scenario, self.me, self.options.key
-        )
+        found, why = rejoin.stored(self.options.state_dir, self.scenario, self.me, self.options.key)
         if found is None:
             if why is not None:
                 log.warning("UAV %d: stored plan unusable (%s): planning anew", self.me, why)
@@ -146,4 +144,3 @@ class Restarts:
         self.status.verified = True
         self.status.phase = "verified"
         log.info("UAV %d: %d mission items uploaded and verified", self.me, items)
-

@@ -65,6 +65,8 @@ class Node(Restarts):
         signals: stop on SIGINT and SIGTERM (off for nodes sharing a process).
         notifier: the systemd notifier (default: from ``$NOTIFY_SOCKET``, a no-op
             without it).
+        wall: the formation's common clock, that bearings are stamped with (default
+            ``time.time``; the closed loop only).
     """
 
     def __init__(
@@ -77,6 +79,7 @@ class Node(Restarts):
         clock: Callable[[], float] = time.monotonic,
         signals: bool = True,
         notifier: Notifier | None = None,
+        wall: Callable[[], float] | None = None,
     ) -> None:
         if options.node_id not in scenario.uav_ids:
             raise ScenarioError("--id", f"UAV {options.node_id} is not in the scenario")
@@ -104,6 +107,9 @@ class Node(Restarts):
         self.notifier = notifier if notifier is not None else Notifier()
         self._notified_phase = ""
         self._cannot_rejoin = False
+        self._wall = time.time if wall is None else wall
+        self.localiser: Any = None  # .localiser.Localiser with [localisation]
+        self.loop: Any = None  # .loop.ClosedLoop with [localisation]
 
     # -- public --------------------------------------------------------------------
 
@@ -182,6 +188,9 @@ class Node(Restarts):
         epoch = await self._plan(current)
         if epoch is not None:
             await self._commit_and_upload(epoch)
+        if epoch is not None and self.loop is not None and self.plan is not None:
+            self.loop.start_from(self.plan)
+            await self.loop.run(self._stop)
 
     async def _connect_vehicle(self) -> np.ndarray | None:
         if self.vehicle is None:
@@ -219,6 +228,8 @@ class Node(Restarts):
             clock=self._clock,
             stop=self._stop,
         )
+        if self.scenario.localisation is not None:
+            self._start_loop(bus, links)
         peers = config.members - {self.me}
         seen: list[Formation] = []
 
@@ -297,6 +308,22 @@ class Node(Restarts):
             self.status.phase = "committed"
             return
         await self._upload(plan)
+        if self.status.verified:
+            await self._start_mission()
+
+    # -- the closed loop (docs/localisation.md) ------------------------------------------
+
+    def _start_loop(self, bus: Bus, links: ScheduleLinks) -> None:
+        from planner.runtime.node.closing import attach_loop
+
+        attach_loop(self, bus, links)
+
+    async def _start_mission(self) -> None:
+        if not self.options.start_missions:
+            return
+        from planner.runtime.node.closing import start_mission
+
+        await start_mission(self)
 
     # -- reporting -------------------------------------------------------------------
 
@@ -343,6 +370,8 @@ class Node(Restarts):
         if bus is None or bus.closed:
             return None
         st = self.status
+        if self.localiser is not None:
+            st.emitter = self.localiser.step()
         if self.runner is not None:
             st.rejected = self.runner.rejections()
             self._summarise_rejects(st.rejected)
