@@ -76,3 +76,44 @@ def test_malformed_history_is_left_out() -> None:
     ]
     assert clean_history(bad) == [(2, None, None, None)]
     assert clean_history({"not": "a list"}) == []
+
+
+def test_a_verified_node_keeps_its_vehicle_position_fresh(tmp_path) -> None:
+    """The ground station's *flying* and *on station* come from the position in each
+    node's info answer: after the upload the node keeps reading it from its vehicle."""
+    from links.mavlink.mock.config import MockConfig
+    from planner.core.frames import enu_to_geodetic
+
+    scenario = load_scenario(SCENARIOS / "altitude-exp1.toml")
+    vehicles = {}
+    for uid in scenario.uav_ids:
+        lat, lon, _ = enu_to_geodetic(scenario.uav(uid).initial_enu_m, scenario.origin)
+        vehicles[uid] = MockConfig(
+            sysid=uid,
+            home_lat_deg=float(lat),
+            home_lon_deg=float(lon),
+            home_alt_m=scenario.origin.alt_m,
+        )
+    form = Formation(scenario, tmp_path, vehicles=vehicles)
+    moved: dict[int, tuple[float, float, float]] = {}
+
+    async def fly(f: Formation) -> None:
+        await f.until(lambda f: f.all_phase("verified"))
+        for uid, mock in f.mocks.items():  # as if each had climbed 120 m and gone 300 m east
+            e = mock.flight.enu_m
+            mock.flight.enu_m, mock.flight._here = (e[0] + 300.0, e[1], e[2] + 120.0), None
+            here = mock.flight.here
+            moved[uid] = (here.lat_deg, here.lon_deg, here.alt_amsl_m)
+
+    def fresh(f: Formation) -> bool:
+        if len(moved) < len(scenario.uav_ids):
+            return False
+        for uid, (_lat, lon, alt) in moved.items():
+            p = (f.nodes[uid].vehicle.info or {}).get("position") or {}
+            if abs(p.get("alt_amsl_m", 0.0) - alt) > 0.5 or abs(p.get("lon_deg", 0) - lon) > 1e-6:
+                return False
+        return True
+
+    form.run(until=fresh, script=fly)
+    for uid in scenario.uav_ids:
+        assert form.nodes[uid]._info()["vehicle_state"]["position"]["relative_alt_m"] > 100.0

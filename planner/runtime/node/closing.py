@@ -64,7 +64,7 @@ async def vehicle_position(node: Any) -> np.ndarray | None:
     from planner.core.frames import geodetic_to_enu
 
     try:
-        p = await asyncio.to_thread(node.vehicle.link.position, 2.0)
+        p = await node.vehicle.read_position(2.0)
     except Exception as exc:
         raise PlannerError(str(exc)) from exc
     return geodetic_to_enu(p.lat_deg, p.lon_deg, p.alt_amsl_m, node.scenario.origin)
@@ -92,6 +92,7 @@ async def start_mission(node: Any) -> None:
     if not node.options.start_missions or node.vehicle is None or node.vehicle.link is None:
         return
     try:
-        await asyncio.to_thread(node.vehicle.link.start_mission, 2.0)
+        async with node.vehicle.lock:
+            await asyncio.to_thread(node.vehicle.link.start_mission, 2.0)
     except Exception as exc:
         log.warning("UAV %d: could not start the mission: %s", node.me, exc)

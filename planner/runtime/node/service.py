@@ -37,7 +37,7 @@ from planner.runtime.node.rejoin import Formation, RejoinError, judge_beats
 from planner.runtime.node.restart import Restarts
 from planner.runtime.node.status import NodeStatus, StatusPublisher
 from planner.runtime.node.systemd import Notifier
-from planner.runtime.node.vehicle import VehicleAdapter, start_positions
+from planner.runtime.node.vehicle import VehicleAdapter, follow_position, start_positions
 from planner.scenario import Scenario
 
 log = logging.getLogger("parallax.node")
@@ -129,6 +129,14 @@ class Node(Restarts):
                 tg.create_task(self.notifier.watchdog(self._stop))
                 main = tg.create_task(self._life())
                 tg.create_task(self._publisher.run(self._refresh_status, self._info, self._stop))
+                tg.create_task(
+                    follow_position(
+                        self.vehicle,
+                        lambda: bool(self.status.verified),
+                        self._stop,
+                        self.options.status_period_s,
+                    )
+                )
                 await main
                 if self.status.error is None:
                     await self._stop.wait()  # keep reporting status until told to stop

@@ -56,6 +56,7 @@ class VehicleAdapter:
         self.me = options.node_id
         self.link: Any = None
         self.info: dict[str, Any] | None = None
+        self.lock = asyncio.Lock()  # one exchange at a time on the link
         self.home: Any = None
 
     def _progress(self, line: str) -> None:
@@ -140,7 +141,8 @@ class VehicleAdapter:
         self.home = home
         items = build_mission(uav, position, home, **self.mission_options(plan))
         try:
-            got = await asyncio.to_thread(upload_and_verify, self.link, items)
+            async with self.lock:
+                got = await asyncio.to_thread(upload_and_verify, self.link, items)
         except Exception as exc:
             raise PlannerError(f"mission upload failed: {exc}") from exc
         return len(got)
@@ -161,8 +163,9 @@ class VehicleAdapter:
         uav = plan.uav(self.me)
         options = self.mission_options(plan)
         try:
-            home = await asyncio.to_thread(self.link.home, self.options.ready_timeout_s)
-            got = await asyncio.to_thread(self.link.download_mission, 4 + CHECK_MARGIN_ITEMS)
+            async with self.lock:
+                home = await asyncio.to_thread(self.link.home, self.options.ready_timeout_s)
+                got = await asyncio.to_thread(self.link.download_mission, 4 + CHECK_MARGIN_ITEMS)
         except MissionTooLongError as exc:
             return MissionCheck(False, (f"the vehicle holds {exc.count} items",), ())
         except MavlinkError as exc:
@@ -173,12 +176,50 @@ class VehicleAdapter:
             return MissionCheck(False, (str(exc),), tuple(got))
         return mission_check(as_stored(want, options["autopilot"]), got, CHECK_TOLERANCE)
 
+    async def read_position(self, timeout_s: float = 2.0) -> Any:
+        """The vehicle's position now (``lat_deg``, ``lon_deg``, ``alt_amsl_m``,
+        ``relative_alt_m``), also kept in :attr:`info` for the ground station.
+
+        Raises:
+            MavlinkError: the vehicle did not tell it within ``timeout_s``.
+        """
+        assert self.link is not None
+        async with self.lock:
+            p = await asyncio.to_thread(self.link.position, timeout_s)
+        if self.info is not None:
+            self.info["position"] = {
+                "lat_deg": p.lat_deg,
+                "lon_deg": p.lon_deg,
+                "alt_amsl_m": p.alt_amsl_m,
+                "relative_alt_m": p.relative_alt_m,
+            }
+        return p
+
     async def close(self) -> None:
         if self.link is not None:
             try:
                 await asyncio.to_thread(self.link.close)
             except Exception:
                 log.debug("UAV %d: closing the vehicle link failed", self.me, exc_info=True)
+
+
+async def follow_position(
+    vehicle: VehicleAdapter | None,
+    verified: Callable[[], bool],
+    stop: asyncio.Event,
+    period_s: float,
+) -> None:
+    """Once its mission is verified, read the vehicle's position every ``period_s``
+    (into its info, for the ground station: flying, on station); a missed answer is
+    tried again the next period. Returns when ``stop`` is set."""
+    while not stop.is_set():
+        await pause(stop, period_s)
+        if vehicle is None or vehicle.link is None or not verified() or stop.is_set():
+            continue
+        try:
+            await vehicle.read_position(min(2.0, period_s))
+        except MavlinkError as exc:
+            log.debug("UAV %d: no vehicle position this time: %s", vehicle.me, exc)
 
 
 async def start_positions(
