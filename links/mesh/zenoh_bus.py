@@ -240,9 +240,12 @@ class ZenohBus(Bus):
         return out
 
     def put_raw(self, key: str, payload: bytes) -> None:
-        """Put arbitrary bytes on ``key`` (for fault injection in tests; bypasses signing)."""
+        """Put arbitrary bytes on ``key`` (for fault injection in tests; bypasses signing).
+
+        Blocking congestion control, as for the mesh's own messages: a burst of injected
+        messages (one of them over the size cap) must not be dropped by our own queue."""
         self._check_open()
-        self._session.put(key, payload)
+        self._session.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK)
 
     def subscribe_sensor(self, key: str, callback: Callable[[bytes], None]) -> None:
         """See :meth:`Bus.subscribe_sensor` (a Zenoh subscriber on this session)."""
