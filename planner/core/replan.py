@@ -115,3 +115,36 @@ def settled(previous: np.ndarray | None, now: np.ndarray, sigma_m: float) -> boo
     if previous is None:
         return False
     return float(np.linalg.norm(np.asarray(now) - np.asarray(previous))) < sigma_m
+
+
+def judge(
+    state: ReplanState,
+    now_s: float,
+    rule: ReplanRule,
+    *,
+    slots_enu: np.ndarray,
+    plan_target_enu: np.ndarray,
+    estimate_enu: np.ndarray,
+    sigma_m: float,
+    previous_enu: np.ndarray | None,
+    axis: np.ndarray,
+    sigma_az_rad: float,
+    sigma_el_rad: float,
+) -> tuple[bool, ReplanState, float]:
+    """The whole rule on one estimate (position ``estimate_enu``, √trace ``sigma_m``;
+    ``previous_enu`` the last judged one predicted to now): (re-plan now?, the next state,
+    the predicted gain). The in-process loop and the node both judge with it."""
+    gain = recentred_gain(
+        slots_enu, plan_target_enu, estimate_enu, axis, sigma_az_rad, sigma_el_rad
+    )
+    shift = horizontal_shift(plan_target_enu, estimate_enu, axis)
+    go, state = decide(
+        state,
+        now_s,
+        gain,
+        rule,
+        shift_m=float(np.linalg.norm(shift)),
+        sigma_m=sigma_m,
+        settled=settled(previous_enu, estimate_enu, sigma_m),
+    )
+    return go, state, gain

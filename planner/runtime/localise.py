@@ -29,10 +29,7 @@ from planner.core.emitter import TrueEmitter, noisy_bearings
 from planner.core.estimator import NodeEstimator
 from planner.core.replan import (
     ReplanState,
-    decide,
-    horizontal_shift,
-    recentred_gain,
-    settled,
+    judge,
 )
 from planner.errors import PlannerError, ScenarioError
 from planner.runtime.simulate import SimulationResult, simulate
@@ -204,28 +201,18 @@ class _Loop:
         node = self.nodes[min(self.members)]
         est = node.estimate(now + self.spec.plan_lead_s)
         around = est.position_enu_m
-        slots = np.array([self.goal[i] for i in self.members])
-        gain = recentred_gain(
-            slots,
-            self.plan_target,
-            around,
-            self.scenario.basis[:, 2],
-            self.spec.sigma_az_rad,
-            self.spec.sigma_el_rad,
-        )
-        shift = horizontal_shift(self.plan_target, around, self.scenario.basis[:, 2])
-        go, self.rule_state = decide(
+        go, self.rule_state, gain = judge(
             self.rule_state,
             now,
-            gain,
             self.spec.replan,
-            shift_m=float(np.linalg.norm(shift)),
+            slots_enu=np.array([self.goal[i] for i in self.members]),
+            plan_target_enu=self.plan_target,
+            estimate_enu=around,
             sigma_m=est.sqrt_trace_m,
-            settled=settled(
-                None if self.judged is None else node.predict(self.judged, est.at_s),
-                around,
-                est.sqrt_trace_m,
-            ),
+            previous_enu=None if self.judged is None else node.predict(self.judged, est.at_s),
+            axis=self.scenario.basis[:, 2],
+            sigma_az_rad=self.spec.sigma_az_rad,
+            sigma_el_rad=self.spec.sigma_el_rad,
         )
         self.judged = est.x  # a moving emitter's state is judged where it says it is now
         if go:

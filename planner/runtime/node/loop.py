@@ -32,10 +32,7 @@ from links.mesh.bus import Bus
 from planner.assemble import Overrides
 from planner.core.replan import (
     ReplanState,
-    decide,
-    horizontal_shift,
-    recentred_gain,
-    settled,
+    judge,
 )
 from planner.errors import PlannerError, ScenarioError
 from planner.plan.document import Commit, Plan, build_plan, plan_digest
@@ -198,29 +195,21 @@ class ClosedLoop:
         est = estimator.estimate(now + self.spec.plan_lead_s)
         if not np.all(np.isfinite(est.position_enu_m)) or not self.slots:
             return
-        slots = np.array([self.slots[i] for i in self.members])
-        gain = recentred_gain(
-            slots,
-            self.plan_target,
-            est.position_enu_m,
-            self.scenario.basis[:, 2],
-            self.spec.sigma_az_rad,
-            self.spec.sigma_el_rad,
-        )
-        shift = horizontal_shift(self.plan_target, est.position_enu_m, self.scenario.basis[:, 2])
         forced, self._force = self._force, None
-        go, self.rule = decide(
+        go, self.rule, gain = judge(
             self.rule,
             now,
-            gain,
             self.spec.replan,
-            shift_m=float(np.linalg.norm(shift)),
+            slots_enu=np.array([self.slots[i] for i in self.members]),
+            plan_target_enu=self.plan_target,
+            estimate_enu=est.position_enu_m,
             sigma_m=est.sqrt_trace_m,
-            settled=settled(
-                None if self.judged is None else estimator.predict(self.judged, est.at_s),
-                est.position_enu_m,
-                est.sqrt_trace_m,
+            previous_enu=(
+                None if self.judged is None else estimator.predict(self.judged, est.at_s)
             ),
+            axis=self.scenario.basis[:, 2],
+            sigma_az_rad=self.spec.sigma_az_rad,
+            sigma_el_rad=self.spec.sigma_el_rad,
         )
         self.judged = est.x
         if forced is not None:
