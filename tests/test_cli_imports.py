@@ -20,12 +20,17 @@ try:
     code = cli.main(sys.argv[1:])
 except SystemExit as exc:
     code = exc.code
-tops = sorted({m.split('.')[0] for m in sys.modules})
-print(json.dumps({"code": code, "modules": tops}), file=sys.stderr)
+print(json.dumps({"code": code, "modules": sorted(sys.modules)}), file=sys.stderr)
 """
 
 
 def _imported(*argv: str) -> set[str]:
+    """The top-level packages a command line imports."""
+    return {m.split(".")[0] for m in _modules(*argv)}
+
+
+def _modules(*argv: str) -> set[str]:
+    """Every module (dotted name) a command line imports."""
     proc = subprocess.run(
         [sys.executable, "-c", PROBE, *argv],
         capture_output=True,
@@ -49,10 +54,15 @@ def test_a_commands_help_imports_only_what_it_needs(command):
     assert not got & {"mavsdk", "zenoh", "matplotlib"}, sorted(got & set(HEAVY))
 
 
-def test_check_needs_no_transport_and_no_plotting():
-    got = _imported("check", str(SCENARIO))
+@pytest.mark.parametrize("name", ["paper-exp1", "altitude-exp3", "localise-19"])
+def test_check_needs_no_optimiser_no_transport_and_no_plotting(name):
+    """``parallax check`` assigns and rotates with the core's own ports of scipy's
+    assignment and bounded minimum (``tests/test_assignment.py``)."""
+    modules = _modules("check", str(SCENARIO.with_name(f"{name}.toml")))
+    got = {m.split(".")[0] for m in modules}
     assert "numpy" in got  # it did run
     assert not got & {"pymavlink", "mavsdk", "zenoh", "matplotlib"}, sorted(got & set(HEAVY))
+    assert not {m for m in modules if m.startswith("scipy.optimize")}
 
 
 def test_every_command_configures_its_parser():

@@ -24,8 +24,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment, minimize_scalar
 
+from planner.core.assignment import linear_sum_assignment
 from planner.errors import GeometryError
 
 
@@ -128,7 +128,7 @@ def assign_layers(
     """Layer index for each UAV: exact minimum total climb |h(p_i) − h_q| under capacities.
 
     ``fixed`` maps UAV row → layer for UAVs whose layer is imposed. Solved as an assignment
-    problem (scipy's ``linear_sum_assignment``) over one column per free place in a layer.
+    problem (:mod:`planner.core.assignment`) over one column per free place in a layer.
     """
     fixed = dict(fixed or {})
     pos = np.atleast_2d(positions_enu)
@@ -322,111 +322,39 @@ class ConstraintSet:
         )
 
 
-# --- separation and slot assignment ----------------------------------------------------------
+# The minimum-transit half of the model lives in :mod:`planner.core.transit`; its names
+# stay importable from here.
+from planner.core.transit import (  # noqa: E402
+    assign_slots,
+    check_separation,
+    min_separation,
+    min_transit_rotation,
+    order_slots_for_uavs,
+    paper_optimum,
+)
 
-
-def min_separation(positions_enu: np.ndarray) -> tuple[float, int, int]:
-    """Smallest pairwise distance and the rows of that pair."""
-    p = np.atleast_2d(positions_enu)
-    if len(p) < 2:
-        return math.inf, 0, 0
-    diff = p[:, None, :] - p[None, :, :]
-    dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
-    np.fill_diagonal(dist, np.inf)
-    i, j = np.unravel_index(int(np.argmin(dist)), dist.shape)
-    return float(dist[i, j]), int(min(i, j)), int(max(i, j))
-
-
-def check_separation(positions_enu: np.ndarray, ids: tuple[int, ...], min_sep_m: float) -> None:
-    """Raise :class:`GeometryError` naming the pair if two UAVs are closer than ``min_sep_m``."""
-    d, i, j = min_separation(positions_enu)
-    if d < min_sep_m:
-        raise GeometryError(
-            f"UAVs {ids[i]} and {ids[j]} would be {d:.3f} m apart, below the minimum "
-            f"separation {min_sep_m:.3f} m"
-        )
-
-
-def assign_slots(slots_enu: np.ndarray, current_enu: np.ndarray) -> tuple[np.ndarray, float]:
-    """Exact minimum-transit assignment: ``perm[i]`` is the slot of UAV i; returns (perm, total m).
-
-    Minimises Σ_i |slot_perm[i] − p_i| (scipy's ``linear_sum_assignment``).
-    """
-    s = np.atleast_2d(slots_enu)
-    c = np.atleast_2d(current_enu)
-    cost = np.linalg.norm(c[:, None, :] - s[None, :, :], axis=2)
-    rows, cols = linear_sum_assignment(cost)
-    perm = np.empty(len(c), dtype=int)
-    perm[rows] = cols
-    return perm, float(cost[rows, cols].sum())
-
-
-def _grid_costs(
-    formation: Formation, q: int, rho_m: float, current: np.ndarray, angles: np.ndarray
-) -> np.ndarray:
-    """The minimum-transit cost of layer q at every rotation of ``angles`` ``(G,)``: the
-    slots of every rotation at once, one assignment problem per rotation."""
-    layer = formation.layers[q]
-    step = ring_step(rho_m, formation.baseline_m) if layer.size > 1 else 0.0
-    a = angles[:, None] + step * np.arange(layer.size)[None, :]
-    e1, e2, n = formation.basis.T
-    centre = formation.target_enu_m + layer.offset_m * n
-    slots = centre + rho_m * (np.cos(a)[..., None] * e1 + np.sin(a)[..., None] * e2)
-    dist = np.linalg.norm(current[None, :, None, :] - slots[:, None, :, :], axis=3)
-    out = np.empty(len(angles))
-    for g, c in enumerate(dist):
-        rows, cols = linear_sum_assignment(c)
-        out[g] = c[rows, cols].sum()
-    return out
-
-
-def min_transit_rotation(
-    formation: Formation, q: int, rho_m: float, current_enu: np.ndarray, *, grid: int = 720
-) -> float:
-    """Rotation φ_q of layer q minimising the minimum-transit assignment of its UAVs.
-
-    The cost is piecewise smooth in φ: a grid of ``grid`` angles, then a bounded
-    refinement around the best one. ``current_enu`` are the layer's UAV positions ``(n_q, 3)``.
-    """
-
-    def cost(phi: float) -> float:
-        return assign_slots(layer_slots(formation, q, rho_m, phi), current_enu)[1]
-
-    angles = np.linspace(-math.pi, math.pi, grid, endpoint=False)
-    costs = _grid_costs(formation, q, rho_m, np.atleast_2d(current_enu), angles)
-    best = float(angles[int(np.argmin(costs))])
-    width = 2.0 * math.pi / grid
-    res = minimize_scalar(
-        cost, bounds=(best - width, best + width), method="bounded", options={"xatol": 1e-10}
-    )
-    phi = float(res.x) if res.fun <= costs.min() else best
-    return float(wrap_angle(phi))
-
-
-def order_slots_for_uavs(
-    formation: Formation, x: np.ndarray, current_by_id: dict[int, np.ndarray]
-) -> dict[int, np.ndarray]:
-    """Position of each UAV id for x: slots of each layer given by minimum-transit assignment."""
-    out: dict[int, np.ndarray] = {}
-    for q, layer in enumerate(formation.layers):
-        slots = layer_slots(formation, q, x[2 * q], x[2 * q + 1])
-        current = np.array([current_by_id[i] for i in layer.uav_ids])
-        perm, _ = assign_slots(slots, current)
-        for k, uid in enumerate(layer.uav_ids):
-            out[uid] = slots[perm[k]]
-    return out
-
-
-def paper_optimum(formation: Formation, current_by_id: dict[int, np.ndarray]) -> np.ndarray:
-    """Closed-form optimum of the ``paper`` objective: every ring at ρ_lo,q.
-
-    The paper objective does not fix the rotations; each is set to the minimum-transit
-    rotation of the layer's UAVs from their current positions.
-    """
-    x = np.empty(formation.dim)
-    for q, layer in enumerate(formation.layers):
-        rho = layer.rho_lo_m
-        current = np.array([current_by_id[i] for i in layer.uav_ids])
-        x[2 * q] = rho
-        x[2 * q + 1] = min_transit_rotation(formation, q, rho, current)
-    return x
+__all__ = [
+    "TWO_UAV_MARGIN",
+    "ConstraintSet",
+    "Formation",
+    "Layer",
+    "LayerPlan",
+    "RingTooSmallError",
+    "assign_layers",
+    "assign_slots",
+    "axial_offsets",
+    "build_formation",
+    "check_layer_offsets",
+    "check_separation",
+    "layer_slots",
+    "min_separation",
+    "min_transit_rotation",
+    "nonoverlap_bound",
+    "order_slots_for_uavs",
+    "paper_optimum",
+    "ring_step",
+    "slot_positions",
+    "standoff_bound",
+    "unit_pairs",
+    "wrap_angle",
+]

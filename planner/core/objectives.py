@@ -24,7 +24,7 @@ Transit (both objectives, weight μ in 1/m when the accuracy term is in metres):
 f_i += μ |p_i(x) − p_i,now|², p_i,now known only to UAV i.
 
 Slot ownership. The slot that UAV i takes in f_i is fixed when the problem is built: the
-minimum-transit assignment (scipy ``linear_sum_assignment``) of each layer's UAVs to the
+minimum-transit assignment (:mod:`planner.core.assignment`) of each layer's UAVs to the
 slots of the initial decision :attr:`Problem.x_init`. That keeps every f_i smooth, so its
 gradient is exact. :meth:`Problem.positions` (what a plan reports and flies) re-solves the
 assignment at the given x.
@@ -47,10 +47,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from planner.core import formation as fm
 from planner.core import gdop, kernels
+from planner.core.brent import bounded_minimum
 from planner.core.slots import SlotGeometry
 
 OBJECTIVES = ("paper", "crlb")
@@ -304,13 +304,13 @@ def cyclic_rotation(formation: fm.Formation, q: int, rho_m: float, current: np.n
 
     costs = [cost(float(phi[s]), slot_k[s]) for s in range(n)]
     best = int(np.argmin(costs))
-    res = minimize_scalar(
+    x, fun = bounded_minimum(
         lambda p: cost(p, slot_k[best]),
-        bounds=(phi[best] - step / 2, phi[best] + step / 2),
-        method="bounded",
-        options={"xatol": 1e-10},
+        phi[best] - step / 2,
+        phi[best] + step / 2,
+        xatol=1e-10,
     )
-    out = float(res.x) if res.fun <= costs[best] else float(phi[best])
+    out = x if fun <= costs[best] else float(phi[best])
     return float(fm.wrap_angle(out))
 
 
