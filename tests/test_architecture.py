@@ -8,6 +8,8 @@
   runtimes, the applications or the transports.
 - ``links`` never imports ``planner``.
 - ``planner/commands`` are front ends: nothing else in the project imports them.
+- No module of ``planner`` or ``links`` is over 400 lines and no function over 60, but
+  a front end's argparse set-up (and the files on ``SIZE_ALLOW_LIST``, each with why).
 """
 
 import ast
@@ -154,3 +156,66 @@ def test_the_vehicle_link_never_imports_its_mock():
             if name.startswith("links.mavlink.mock"):
                 offenders.append(f"{path.relative_to(ROOT)}: {name}")
     assert not offenders
+
+
+# --- sizes -----------------------------------------------------------------------------
+
+MAX_MODULE_LINES = 400
+MAX_FUNCTION_LINES = 60
+SIZE_ALLOW_LIST = {
+    # TODO(split): the node's service is being split by its owner; off this list then.
+    "planner/runtime/node/service.py",
+}
+
+
+def _project_files() -> list[Path]:
+    return sorted([*PLANNER.rglob("*.py"), *(ROOT / "links").rglob("*.py")])
+
+
+def _is_argparse_setup(path: Path, func: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:
+    """A front end's parser set-up: in ``planner/commands`` or ``planner/cli.py``, and it
+    declares arguments (a list of ``add_argument`` calls is long, not complex)."""
+    front = path.is_relative_to(PLANNER / "commands") or path == PLANNER / "cli.py"
+    calls = (
+        n for n in ast.walk(func) if isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute)
+    )
+    return front and any(c.func.attr == "add_argument" for c in calls)
+
+
+def test_no_module_is_over_400_lines():
+    over = []
+    for path in _project_files():
+        rel = path.relative_to(ROOT).as_posix()
+        lines = len(path.read_text(encoding="utf-8").splitlines())
+        if lines > MAX_MODULE_LINES and rel not in SIZE_ALLOW_LIST:
+            over.append(f"{rel}: {lines} lines")
+    assert not over, over
+
+
+def test_no_function_is_over_60_lines_but_argparse_setup():
+    over = []
+    for path in _project_files():
+        rel = path.relative_to(ROOT).as_posix()
+        if rel in SIZE_ALLOW_LIST:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                continue
+            lines = node.end_lineno - node.lineno + 1
+            if lines > MAX_FUNCTION_LINES and not _is_argparse_setup(path, node):
+                over.append(f"{rel}:{node.lineno} {node.name}: {lines} lines")
+    assert not over, over
+
+
+def test_the_size_allow_list_names_only_files_that_need_it():
+    """An allow-listed file that shrank (or moved) leaves the list."""
+    for rel in SIZE_ALLOW_LIST:
+        path = ROOT / rel
+        assert path.exists(), rel
+        text = path.read_text(encoding="utf-8")
+        long_function = any(
+            n.end_lineno - n.lineno + 1 > MAX_FUNCTION_LINES
+            for n in ast.walk(ast.parse(text))
+            if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef)
+        )
+        assert len(text.splitlines()) > MAX_MODULE_LINES or long_function, rel

@@ -106,7 +106,7 @@ def test_no_status_at_all_is_a_failure_without_timings(tmp_path):
 
 
 def test_every_demo_run_gets_a_fresh_mission_key_unless_insecure(tmp_path):
-    from planner.apps.swarm import _launch
+    from planner.apps.swarm_launch import launch as _launch
 
     path = SCENARIOS / "paper-exp1.toml"
     runs = [_launch(path, SwarmOptions(workdir=tmp_path / f"r{k}")) for k in range(2)]
@@ -121,7 +121,8 @@ def test_every_demo_run_gets_a_fresh_mission_key_unless_insecure(tmp_path):
 
 def test_every_demo_run_gives_each_uav_an_identity_of_its_own(tmp_path):
     from links.mesh.identity import public_bytes, read_identity, read_roster
-    from planner.apps.swarm import _launch, _node_command
+    from planner.apps.swarm_launch import _node_command
+    from planner.apps.swarm_launch import launch as _launch
 
     run = _launch(SCENARIOS / "paper-exp1.toml", SwarmOptions(workdir=tmp_path))
     keys = tmp_path / "keys"

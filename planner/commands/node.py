@@ -12,21 +12,21 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from planner.config.reader import Table, parse_toml, read_text
+from planner.config.node import CONFIG_KEYS, KEY_ENV, read_key, read_node_config
 from planner.errors import ScenarioError
 from planner.runtime.node import Node, NodeOptions
 from planner.runtime.node.logs import LOG_FORMATS, configure_logging
 from planner.scenario import Scenario, load_scenario
 
+__all__ = ["KEY_ENV", "configure", "make_node", "options_from_args", "read_key", "read_node_config"]
+
 if TYPE_CHECKING:
     from links.mavlink.link import VehicleLink
     from links.mesh.bus import Bus, MeshConfig
 
-KEY_ENV = "PARALLAX_MISSION_KEY"
 EXIT_CODES = """\
 exit status:
   0  the node committed a plan (and, with a vehicle, uploaded and verified its mission;
@@ -215,76 +215,6 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.set_defaults(func=run)
 
 
-_CONFIG_KEYS = {
-    "scenario": "str",
-    "id": "int",
-    "listen": "strs",
-    "connect": "strs",
-    "vehicle": "str",
-    "backend": "str",
-    "altitude_frame": "str",
-    "position_source": "str",
-    "key_file": "str",
-    "identity": "str",
-    "roster": "str",
-    "state_dir": "str",
-    "objective": "str",
-    "link_loss": "float",
-    "seed": "int",
-    "join_timeout_s": "float",
-    "round_timeout_s": "float",
-    "peer_timeout_s": "float",
-    "round_period_s": "float",
-    "max_rounds": "int",
-    "zenoh_config_file": "str",
-    "allow_non_loopback": "bool",
-    "insecure": "bool",
-    "ready_timeout_s": "float",
-    "source_system": "int",
-    "source_component": "int",
-    "heading": "str",
-    "boresight_deg": "float",
-    "log_format": "str",
-    "start_missions": "bool",
-}
-
-
-def read_node_config(path: Path) -> dict[str, Any]:
-    """A node configuration file: flat TOML with the keys of ``parallax node``'s options."""
-    where = str(path)
-    table = Table(parse_toml(read_text(path, "node configuration"), where), "")
-    out = {key: table.get(key, kind) for key, kind in _CONFIG_KEYS.items() if table.has(key)}
-    table.done()
-    base = path.parent
-    for key in ("scenario", "key_file", "identity", "roster", "state_dir", "zenoh_config_file"):
-        if key in out:
-            out[key] = (base / out[key]).resolve()
-    return out
-
-
-def read_key(path: Path | None) -> bytes | None:
-    """The mission key from a file or the environment: hex text, at least 16 bytes."""
-    text = None
-    field = f"${KEY_ENV}"
-    if path is not None:
-        field = str(path)
-        try:
-            text = path.read_text(encoding="ascii").strip()
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ScenarioError(field, f"cannot read the mission key: {exc}") from None
-    elif os.environ.get(KEY_ENV):
-        text = os.environ[KEY_ENV].strip()
-    if text is None:
-        return None
-    try:
-        key = bytes.fromhex(text)
-    except ValueError:
-        raise ScenarioError(field, "the mission key must be hexadecimal") from None
-    if len(key) < 16:
-        raise ScenarioError(field, f"the mission key must be ≥ 16 bytes, got {len(key)}")
-    return key
-
-
 def _identity(identity: Any, roster: Any) -> dict[str, Any]:
     """The member identity and the roster from their files (both, or neither)."""
     from links.mesh.errors import MeshConfigError
@@ -302,7 +232,7 @@ def _identity(identity: Any, roster: Any) -> dict[str, Any]:
 
 def options_from_args(args: argparse.Namespace) -> tuple[Path, NodeOptions]:
     merged: dict[str, Any] = read_node_config(args.config) if args.config else {}
-    for key in _CONFIG_KEYS:
+    for key in CONFIG_KEYS:
         value = getattr(args, key, None)
         if value is not None:
             merged[key] = value
