@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 
-PORTED_CELLS = 48 * 48
-"""Cost matrices with more cells than this are handed to scipy."""
+PORTED_CELLS = 24 * 24
+"""Cost matrices with more cells than this are handed to scipy: from about 24 × 24 the
+vectorised port costs more than importing scipy (a grid of 720 rotations of a 19-UAV
+layer: 47 ms against 6 ms, 0.25 s for the import)."""
 
 
 def linear_sum_assignment(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
