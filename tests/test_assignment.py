@@ -10,8 +10,21 @@ import pytest
 from scipy.optimize import linear_sum_assignment as scipy_lsa
 from scipy.optimize import minimize_scalar
 
+from planner.core import assignment
 from planner.core.assignment import PORTED_CELLS, batch_assignment, linear_sum_assignment
 from planner.core.brent import bounded_minimum
+
+
+@pytest.fixture(autouse=True)
+def port_only(monkeypatch):
+    """Every problem here within the port's size is solved by the port, not handed to
+    scipy by the process's budget (other tests spend it), and the test fails if not."""
+    monkeypatch.setattr(assignment, "PORT_BUDGET_CELLS", 10**12)
+    monkeypatch.setattr(assignment, "_ported_cells", 0)
+    handed = []
+    real = assignment._with_scipy
+    monkeypatch.setattr(assignment, "_with_scipy", lambda c: handed.append(c.shape) or real(c))
+    return handed
 
 
 def _matrices(rng: np.random.Generator):
@@ -25,15 +38,16 @@ def _matrices(rng: np.random.Generator):
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_assignment_is_scipys_ties_included(seed):
+def test_assignment_is_scipys_ties_included(seed, port_only):
     for cost in _matrices(np.random.default_rng(seed)):
         rows, cols = linear_sum_assignment(cost)
         want_rows, want_cols = scipy_lsa(cost)
         assert rows.tolist() == want_rows.tolist(), cost
         assert cols.tolist() == want_cols.tolist(), cost
+    assert not port_only  # the port answered every one
 
 
-def test_a_stack_is_solved_as_each_of_its_matrices():
+def test_a_stack_is_solved_as_each_of_its_matrices(port_only):
     rng = np.random.default_rng(5)
     for shape in ((50, 6, 6), (30, 4, 9), (30, 9, 4), (40, 10, 10)):
         costs = rng.integers(0, 4, size=shape).astype(float) + rng.random(shape) * (
@@ -44,13 +58,22 @@ def test_a_stack_is_solved_as_each_of_its_matrices():
             want_rows, want_cols = scipy_lsa(c)
             assert rows[g].tolist() == want_rows.tolist()
             assert cols[g].tolist() == want_cols.tolist()
+    assert not port_only
 
 
-def test_large_problems_and_bad_entries():
+def test_large_problems_and_a_spent_budget_go_to_scipy(port_only, monkeypatch):
     rng = np.random.default_rng(9)
     n = math.isqrt(PORTED_CELLS) + 3
     cost = rng.random((n, n))
     assert linear_sum_assignment(cost)[1].tolist() == scipy_lsa(cost)[1].tolist()
+    assert port_only == [(1, n, n)]
+    monkeypatch.setattr(assignment, "PORT_BUDGET_CELLS", 100)
+    linear_sum_assignment(rng.random((8, 8)))  # 64 cells: the port
+    linear_sum_assignment(rng.random((8, 8)))  # 128 > 100: scipy
+    assert port_only == [(1, n, n), (1, 8, 8)]
+
+
+def test_bad_entries():
     assert [a.shape for a in linear_sum_assignment(np.zeros((0, 3)))] == [(0,), (0,)]
     with pytest.raises(ValueError, match="invalid"):
         linear_sum_assignment(np.array([[1.0, np.nan], [0.0, 1.0]]))

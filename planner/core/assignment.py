@@ -8,9 +8,11 @@ scipy's, ties included, bit for bit (``tests/test_assignment.py`` holds it to th
 
 Why not call scipy: importing ``scipy.optimize`` costs a quarter of a second, and
 ``parallax check`` needs only this. The port also solves a stack of problems at once
-(:func:`batch_assignment`), which the grid of a ring's rotations uses. Problems larger
-than :data:`PORTED_CELLS` go to scipy itself (imported then), where the vectorised
-loop would be slower.
+(:func:`batch_assignment`), which the grid of a ring's rotations uses. It is several
+times slower than scipy's C++ per problem, so a process hands its problems to scipy
+(imported then) once the port has done :data:`PORT_BUDGET_CELLS` of work, and at once a
+matrix larger than :data:`PORTED_CELLS`: a check or a small plan never imports scipy,
+a large plan pays the import once. Either way the answers are the same.
 """
 
 from __future__ import annotations
@@ -18,9 +20,15 @@ from __future__ import annotations
 import numpy as np
 
 PORTED_CELLS = 24 * 24
-"""Cost matrices with more cells than this are handed to scipy: from about 24 × 24 the
-vectorised port costs more than importing scipy (a grid of 720 rotations of a 19-UAV
-layer: 47 ms against 6 ms, 0.25 s for the import)."""
+"""Cost matrices with more cells than this are handed to scipy (a grid of 720 rotations
+of a 19-UAV layer: 47 ms in the port, 6 ms in scipy)."""
+
+PORT_BUDGET_CELLS = 400_000
+"""Cells (matrices × rows × columns) the port solves in a process before scipy takes
+over: about 60 ms of work, a fraction of scipy's import (a shipped scenario's check
+needs 120 000)."""
+
+_ported_cells = 0
 
 
 def linear_sum_assignment(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -42,14 +50,24 @@ def batch_assignment(costs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return empty, empty.copy()
     if np.isnan(c).any() or (c == -np.inf).any():
         raise ValueError("matrix contains invalid numeric entries")
-    if nr * nc > PORTED_CELLS:
+    if nr * nc > PORTED_CELLS or not _take_budget(c.size):
         return _with_scipy(c)
     if nc < nr:  # a tall matrix is solved transposed, as scipy does
-        col4row = _solve(np.ascontiguousarray(c.transpose(0, 2, 1)))
+        t = np.ascontiguousarray(c.transpose(0, 2, 1))
+        col4row = _solve(t) if groups > 1 else np.array([_solve_one(t[0].tolist())], dtype=np.intp)
         order = np.argsort(col4row, axis=1, kind="stable")
         return np.take_along_axis(col4row, order, axis=1), order
-    col4row = _solve(c)
+    col4row = _solve(c) if groups > 1 else np.array([_solve_one(c[0].tolist())], dtype=np.intp)
     return np.broadcast_to(np.arange(nr), (groups, nr)).copy(), col4row
+
+
+def _take_budget(cells: int) -> bool:
+    """Whether the port may solve ``cells`` more (and count them) or scipy takes over."""
+    global _ported_cells  # noqa: PLW0603 (which solver answers changes no answer)
+    if _ported_cells + cells > PORT_BUDGET_CELLS:
+        return False
+    _ported_cells += cells
+    return True
 
 
 def _with_scipy(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -147,3 +165,55 @@ def _augmenting_path(cost: np.ndarray, s: _State, row: int) -> tuple[np.ndarray,
         s.sc[g, j] = True
         remaining[g, index] = remaining[g, left - 1]
     return sink, min_val
+
+
+def _solve_one(cost: list[list[float]]) -> list[int]:
+    """col4row of one problem (nr ≤ nc), in Python floats: the same steps as
+    :func:`_solve`, without numpy's cost per call on a small matrix."""
+    nr, nc = len(cost), len(cost[0])
+    inf = float("inf")
+    u, v = [0.0] * nr, [0.0] * nc
+    path, col4row, row4col = [-1] * nc, [-1] * nr, [-1] * nc
+    for row in range(nr):
+        spc, sr, sc = [inf] * nc, [False] * nr, [False] * nc
+        remaining = list(range(nc - 1, -1, -1))
+        i, min_val, sink = row, 0.0, -1
+        while sink == -1:
+            index, lowest = -1, inf
+            sr[i] = True
+            crow, ui = cost[i], u[i]
+            for it in range(len(remaining)):
+                j = remaining[it]
+                r = min_val + crow[j] - ui - v[j]
+                if r < spc[j]:
+                    path[j] = i
+                    spc[j] = r
+                if spc[j] < lowest or (spc[j] == lowest and row4col[j] == -1):
+                    lowest = spc[j]
+                    index = it
+            min_val = lowest
+            if min_val == inf:
+                raise ValueError("cost matrix is infeasible")
+            j = remaining[index]
+            if row4col[j] == -1:
+                sink = j
+            else:
+                i = row4col[j]
+            sc[j] = True
+            remaining[index] = remaining[-1]
+            remaining.pop()
+        u[row] += min_val
+        for k in range(nr):
+            if sr[k] and k != row:
+                u[k] += min_val - spc[col4row[k]]
+        for k in range(nc):
+            if sc[k]:
+                v[k] -= min_val - spc[k]
+        j = sink
+        while True:
+            i = path[j]
+            row4col[j] = i
+            col4row[i], j = j, col4row[i]
+            if i == row:
+                break
+    return col4row
