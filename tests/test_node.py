@@ -10,6 +10,7 @@ is deterministic, so the plans are compared bit for bit with the in-process simu
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -461,3 +462,27 @@ def test_a_vehicle_that_refuses_the_mission_fails_its_node_alone(tmp_path):
     assert all(form.status(i).verified for i in form.ids if i != bad)
     assert all(form.exit_codes[i] == EXIT_OK for i in form.ids if i != bad)
     assert form.vehicles[bad].autopilot.user_items == []
+
+
+def test_nodes_plan_from_their_vehicles_own_positions(tmp_path, caplog):
+    """``position_source = "vehicle"``: each node reads where its own vehicle is and asks
+    the others for theirs (info queries over the mesh); all build the same problem, so
+    they commit one plan, and it is not the plan of the scenario's positions."""
+    scenario = load_scenario(SCENARIOS / "altitude-exp1.toml")
+    shift = {uid: (40.0 * k, -25.0 * k, 0.0) for k, uid in enumerate(scenario.uav_ids)}
+    vehicles = {
+        uid: dataclasses.replace(_mock(uid, scenario), start_enu_m=shift[uid])
+        for uid in scenario.uav_ids
+    }
+    caplog.set_level("INFO", logger="parallax.node")
+    form = Formation(scenario, tmp_path, vehicles=vehicles, position_source="vehicle")
+    form.run(until=lambda f: f.all_phase("verified", "failed"))
+    assert all(form.status(i).verified for i in form.ids)
+    plans = {uid: _x(form.plan(uid)) for uid in form.ids}
+    assert len({tuple(x) for x in plans.values()}) == 1
+    x = next(iter(plans.values()))
+    np.testing.assert_allclose(x[0::2], [1000.0], rtol=1e-9)
+    from_scenario = run_scenario(scenario, record=False).result.x
+    assert not np.allclose(x[1::2], from_scenario[1::2], atol=1e-3)  # they follow the vehicles
+    said = [r for r in caplog.records if "planning from the vehicles' own positions" in r.message]
+    assert len(said) == len(form.ids)

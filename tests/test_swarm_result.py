@@ -135,3 +135,24 @@ def test_every_demo_run_gives_each_uav_an_identity_of_its_own(tmp_path):
     ports = {u: 7000 + u for u in IDS}
     cmd = _node_command(run, 2, "udpout:127.0.0.1:1", ports)
     assert cmd[cmd.index("--identity") + 1] == str(keys / "uav2.identity")
+
+
+def test_swarm_options_reach_every_nodes_command_line(tmp_path):
+    """``swarm --position vehicle`` (and the other planning flags) are handed to each
+    ``parallax node``; what a node does with them is tested in process
+    (``test_node.test_nodes_plan_from_their_vehicles_own_positions``)."""
+    from planner.apps.swarm_launch import _node_command
+    from planner.apps.swarm_launch import launch as _launch
+
+    options = SwarmOptions(
+        workdir=tmp_path, position_source="vehicle", objective="crlb", link_loss=0.2, seed=7
+    )
+    run = _launch(SCENARIOS / "paper-exp1.toml", options)
+    ports = {u: 7000 + u for u in IDS}
+    for uid in IDS:
+        cmd = _node_command(run, uid, f"udpout:127.0.0.1:{9000 + uid}", ports)
+        flags = dict(zip(cmd[1::2], cmd[2::2], strict=False))
+        assert cmd[0] == "node" and flags["--id"] == str(uid)
+        assert flags["--position"] == "vehicle" and flags["--objective"] == "crlb"
+        assert flags["--link-loss"] == "0.2" and flags["--seed"] == "7"
+        assert flags["--vehicle"] == f"udpout:127.0.0.1:{9000 + uid}"
