@@ -1,4 +1,9 @@
-"""The local formation demo and the ground-station preview, run as a user runs them."""
+"""The local formation demo and the ground-station preview, run as a user runs them.
+
+``--position vehicle`` is tested where it acts: in process
+(``test_node.test_nodes_plan_from_their_vehicles_own_positions``), its flag reaching
+every node (``test_swarm_result``), over Zenoh and real autopilots (``test_sitl_ardupilot``).
+"""
 
 from __future__ import annotations
 
@@ -197,35 +202,3 @@ def test_preview_offline_from_a_plan_file(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert (out / "formation-top.png").stat().st_size > 10_000
     assert len(list(out.glob("uav*.plan"))) == 9
-
-
-def test_swarm_plans_from_the_vehicles_own_positions(tmp_path):
-    """--position vehicle: every node asks the others where their vehicles are (info
-    queryables) and all build the same problem, so they still commit one plan."""
-    out = tmp_path / "swarm.json"
-    workdir = tmp_path / "run"
-    proc = subprocess.run(
-        _cli(
-            "swarm",
-            str(SCENARIOS / "altitude-exp1.toml"),
-            "--position",
-            "vehicle",
-            "--json",
-            str(out),
-            "--workdir",
-            str(workdir),
-            "--timeout",
-            "300",
-        ),
-        capture_output=True,
-        text=True,
-        timeout=400,
-        cwd=ROOT,
-        check=False,
-    )
-    assert proc.returncode == 0, proc.stdout + proc.stderr[-4000:]
-    doc = json.loads(out.read_text())
-    assert all(v["verified"] for v in doc["vehicles"])
-    logs = "".join(p.read_text() for p in (workdir / "logs").glob("node*.log"))
-    assert logs.count("planning from the vehicles' own positions") == 6
-    np.testing.assert_allclose(doc["x"][0::2], [1000.0], rtol=1e-9)

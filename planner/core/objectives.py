@@ -50,8 +50,8 @@ import numpy as np
 
 from planner.core import formation as fm
 from planner.core import gdop, kernels
-from planner.core.brent import bounded_minimum
 from planner.core.slots import SlotGeometry
+from planner.core.transit import LARGE_LAYER, cyclic_rotation
 
 OBJECTIVES = ("paper", "crlb")
 """The objectives (module docstring)."""
@@ -174,6 +174,15 @@ class Problem:
         assert g is not None
         return g
 
+    def global_cost_and_gradient(
+        self, x: np.ndarray, target_enu: np.ndarray | None = None
+    ) -> tuple[float, np.ndarray]:
+        """(:meth:`global_cost`, :meth:`global_gradient`) from one evaluation (the cost is
+        the same number either way)."""
+        f, g = self._global(x, target_enu, want_grad=True)
+        assert g is not None
+        return f, g
+
     def accuracy_cost(self, x: np.ndarray, target_enu: np.ndarray | None = None) -> float:
         """The accuracy part of the global cost (no transit term)."""
         t = self.formation.target_enu_m if target_enu is None else np.asarray(target_enu, float)
@@ -273,45 +282,6 @@ class Problem:
 
 
 # --- building -------------------------------------------------------------------------------
-
-
-LARGE_LAYER = 64
-"""Above this many UAVs a layer's initial rotation is matched in angular order
-(:func:`cyclic_rotation`): a grid of assignment problems of a thousand UAVs takes minutes."""
-
-
-def cyclic_rotation(formation: fm.Formation, q: int, rho_m: float, current: np.ndarray) -> float:
-    """The rotation of a large layer whose slots, matched to the UAVs in angular order
-    (UAV m of the sorted azimuths to slot (m + s) mod n), are closest in total: every
-    shift s with its best rotation (the circular mean of the offsets), then a bounded
-    refinement of the best one. O(n²) instead of a grid of assignment problems."""
-    layer = formation.layers[q]
-    e1, e2, axis = formation.basis.T
-    d = current - (formation.target_enu_m + layer.offset_m * axis)
-    theta = np.sort(np.arctan2(d @ e2, d @ e1))
-    pos = current[np.argsort(np.arctan2(d @ e2, d @ e1))]
-    n = len(theta)
-    step = fm.ring_step(rho_m, formation.baseline_m) if n > 1 else 0.0
-    slot_k = (np.arange(n)[None, :] + np.arange(n)[:, None]) % n  # (shift, m)
-    off = theta[None, :] - slot_k * step
-    phi = np.arctan2(np.sin(off).sum(axis=1), np.cos(off).sum(axis=1))  # (shift,)
-
-    def cost(p: float, k: np.ndarray) -> float:
-        a = p + k * step
-        slots = formation.target_enu_m + layer.offset_m * axis
-        slots = slots + rho_m * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2)
-        return float(np.sum(np.linalg.norm(slots - pos, axis=1)))
-
-    costs = [cost(float(phi[s]), slot_k[s]) for s in range(n)]
-    best = int(np.argmin(costs))
-    x, fun = bounded_minimum(
-        lambda p: cost(p, slot_k[best]),
-        phi[best] - step / 2,
-        phi[best] + step / 2,
-        xatol=1e-10,
-    )
-    out = x if fun <= costs[best] else float(phi[best])
-    return float(fm.wrap_angle(out))
 
 
 def initial_decision(

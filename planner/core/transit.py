@@ -1,6 +1,6 @@
 """Where each UAV goes: separation of a set of slots, the minimum-transit assignment of
-UAVs to slots, the rotation of a ring that minimises it, and the paper objective's
-closed-form optimum built from them."""
+UAVs to slots, the rotation of a ring that minimises it (a grid of assignments, or in
+angular order for a large layer), and the paper objective's closed-form optimum."""
 
 from __future__ import annotations
 
@@ -117,3 +117,42 @@ def paper_optimum(formation: Formation, current_by_id: dict[int, np.ndarray]) ->
         x[2 * q] = rho
         x[2 * q + 1] = min_transit_rotation(formation, q, rho, current)
     return x
+
+
+LARGE_LAYER = 64
+"""Above this many UAVs a layer's initial rotation is matched in angular order
+(:func:`cyclic_rotation`): a grid of assignment problems of a thousand UAVs takes minutes."""
+
+
+def cyclic_rotation(formation: Formation, q: int, rho_m: float, current: np.ndarray) -> float:
+    """The rotation of a large layer whose slots, matched to the UAVs in angular order
+    (UAV m of the sorted azimuths to slot (m + s) mod n), are closest in total: every
+    shift s with its best rotation (the circular mean of the offsets), then a bounded
+    refinement of the best one. O(n²) instead of a grid of assignment problems."""
+    layer = formation.layers[q]
+    e1, e2, axis = formation.basis.T
+    d = current - (formation.target_enu_m + layer.offset_m * axis)
+    theta = np.sort(np.arctan2(d @ e2, d @ e1))
+    pos = current[np.argsort(np.arctan2(d @ e2, d @ e1))]
+    n = len(theta)
+    step = ring_step(rho_m, formation.baseline_m) if n > 1 else 0.0
+    slot_k = (np.arange(n)[None, :] + np.arange(n)[:, None]) % n  # (shift, m)
+    off = theta[None, :] - slot_k * step
+    phi = np.arctan2(np.sin(off).sum(axis=1), np.cos(off).sum(axis=1))  # (shift,)
+
+    def cost(p: float, k: np.ndarray) -> float:
+        a = p + k * step
+        slots = formation.target_enu_m + layer.offset_m * axis
+        slots = slots + rho_m * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2)
+        return float(np.sum(np.linalg.norm(slots - pos, axis=1)))
+
+    costs = [cost(float(phi[s]), slot_k[s]) for s in range(n)]
+    best = int(np.argmin(costs))
+    x, fun = bounded_minimum(
+        lambda p: cost(p, slot_k[best]),
+        phi[best] - step / 2,
+        phi[best] + step / 2,
+        xatol=1e-10,
+    )
+    out = x if fun <= costs[best] else float(phi[best])
+    return float(wrap_angle(out))

@@ -23,7 +23,7 @@ Method:
    local solution is polished once more from its own end point.
 
 The problem object needs ``formation``, ``transit_weight``, ``global_cost(x)``,
-``global_gradient(x)`` and ``gdop_m(x)`` (see :mod:`planner.core.objectives`).
+``global_cost_and_gradient(x)`` and ``gdop_m(x)`` (see :mod:`planner.core.objectives`).
 """
 
 from __future__ import annotations
@@ -130,8 +130,8 @@ class _Counted:
     def cost_and_grad(self, z: np.ndarray) -> tuple[float, np.ndarray]:
         x = self.to_x(z)
         self.evaluations += 1
-        c = float(self.problem.global_cost(x))
-        g = np.asarray(self.problem.global_gradient(x), float)
+        c, g = self.problem.global_cost_and_gradient(x)
+        c, g = float(c), np.asarray(g, float)
         if not (math.isfinite(c) and np.all(np.isfinite(g))):
             return 1e300, np.zeros(self.dim)
         gz = np.concatenate([g[0::2] * self.span, g[2 * np.array(self.free_phi, dtype=int) + 1]])
