@@ -18,7 +18,7 @@ from typing import Protocol
 
 from links.ports import free_loopback_port
 from planner.apps import swarm_loop
-from planner.apps.processes import ChildProcess
+from planner.apps.processes import ChildProcess, stop_all
 from planner.apps.swarm_launch import (
     Launch,
     SwarmOptions,
@@ -32,6 +32,11 @@ from planner.runtime.groundstation import TABLE_HEADER, Observer, observer_confi
 from planner.scenario import Scenario
 
 __all__ = ["ChildProcess", "SwarmOptions", "SwarmResult", "describe", "run_swarm"]
+
+NODE_GRACE_S = 10.0
+"""How long the nodes, all told to stop at once, have to end before SIGKILL."""
+MOCK_GRACE_S = 5.0
+"""The same for the mock vehicles (stopped after the nodes)."""
 
 
 class Report(Protocol):
@@ -103,9 +108,9 @@ def run_swarm(
     finally:
         if observer_bus is not None:
             observer_bus.close()
-        exit_codes = {uid: p.stop(10.0) for uid, p in nodes.items()}
-        for p in mocks.values():
-            p.stop(5.0)
+        codes = stop_all(nodes.values(), NODE_GRACE_S)  # all at once, one grace period
+        exit_codes = dict(zip(nodes, codes, strict=True))
+        stop_all(mocks.values(), MOCK_GRACE_S)
     wall_s = time.monotonic() - t_start
     result = summarise(
         scenario, options, statuses, exit_codes, finished, run.workdir, run.state_dir, urls, wall_s
