@@ -95,6 +95,28 @@ class LoopResult:
     final_estimates: dict[int, np.ndarray] = field(default_factory=dict)
 
 
+def replan_epoch(
+    scenario: Scenario,
+    around: np.ndarray,
+    members: tuple[int, ...],
+    number: int,
+    overrides: Overrides,
+    current: dict[int, np.ndarray],
+) -> Epoch:
+    """The DSSPA epoch of a re-plan: ``members`` planned around ``around`` (the layers kept
+    in space, :func:`planner.assemble.retarget`) from the UAVs' ``current`` positions.
+    What every node of a re-plan builds and runs over the mesh, and what
+    :func:`plan_around` simulates.
+
+    Raises:
+        ScenarioError: the layers cannot be planned around ``around``.
+    """
+    moved = retarget(scenario, around)
+    return build_epoch(
+        moved, members, number, overrides, current_by_id=current, check_connectivity=False
+    )
+
+
 def plan_around(
     scenario: Scenario,
     around: np.ndarray,
@@ -103,20 +125,19 @@ def plan_around(
     overrides: Overrides,
     current: dict[int, np.ndarray],
 ) -> tuple[Epoch, SimulationResult]:
-    """One DSSPA epoch of ``members`` (every node of them simulated, the scenario's seeded
-    link model) planned around ``around`` from the UAVs' ``current`` positions.
+    """One DSSPA epoch of ``members`` (:func:`replan_epoch`; every node of them simulated,
+    the scenario's seeded link model) planned around ``around`` from the UAVs' ``current``
+    positions.
 
-    Deterministic: the same arguments give the same plan bit for bit, so every node that
-    runs it from the same announcement holds the same plan.
+    Deterministic: the same arguments give the same plan bit for bit; the nodes run the
+    same epoch over the mesh, and with every message delivered as the link model says
+    they commit this plan.
 
     Raises:
         ScenarioError: the layers cannot be planned around ``around``.
         PlannerError: the epoch did not commit.
     """
-    moved = retarget(scenario, around)
-    epoch = build_epoch(
-        moved, members, number, overrides, current_by_id=current, check_connectivity=False
-    )
+    epoch = replan_epoch(scenario, around, members, number, overrides, current)
     res = simulate(
         epoch.problem, epoch.schedule, epoch.config, max_rounds=epoch.max_rounds, record=False
     )

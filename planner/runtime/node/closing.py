@@ -27,6 +27,7 @@ def attach_loop(node: Any, bus: Bus, links: ScheduleLinks) -> None:
     members = sorted(node.scenario.uav_ids)
     neighbours = frozenset(links.schedule.neighbours(node.me))
     degree = len([j for j in neighbours if j in members])
+    assert node.runner is not None
     node.localiser = Localiser(node.scenario, node.me, members, degree, node._wall)
     bus.subscribe_sensor(node.localiser.key, node.localiser.on_bearing)
 
@@ -46,10 +47,10 @@ def attach_loop(node: Any, bus: Bus, links: ScheduleLinks) -> None:
         node._wall,
         position,
         upload,
+        node.runner,
+        node.membership,
         neighbours=neighbours,
-        peer_timeout_s=node.options.peer_timeout_s,
     )
-    assert node.runner is not None
     node.runner.on_status = node.loop.on_status
 
 
@@ -71,19 +72,21 @@ async def vehicle_position(node: Any) -> np.ndarray | None:
 
 
 async def upload_replan(node: Any, plan: Plan) -> None:
-    """A re-plan's mission: stored, uploaded, verified, started (with start_missions)."""
+    """A re-plan's mission: stored (with its session file), uploaded, verified, started
+    (with start_missions); a failed upload is logged and the node keeps running."""
     node.plan = plan
     node.plan_path = store_plan(node.options.state_dir, node.scenario.name, node.me, plan)
+    node._session(plan, uploaded=False)
     if node.vehicle is None:
+        node.status.phase = "committed"
         return
     try:
-        items = await node.vehicle.upload(plan)
+        items = await node._upload(plan)
     except PlannerError as exc:
         log.error("UAV %d: re-plan upload failed: %s", node.me, exc)
-        node.status.verified = False
         return
-    node.status.verified = True
-    log.info("UAV %d: re-plan mission of %d items uploaded and verified", node.me, items)
+    if items:
+        log.info("UAV %d: re-plan mission of %d items uploaded and verified", node.me, items)
     await start_mission(node)
 
 

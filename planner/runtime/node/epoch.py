@@ -8,6 +8,11 @@ Round t ≥ 1: publish the round t − 1 message, wait (up to the round timeout)
 book has every expected round t − 1 message, re-plan if a member is lost, pace, step on
 the book's inbox. Once committed and every neighbour has committed, send a last message
 marked final and leave.
+
+An epoch is told apart by its number (in every message's header) and its member list
+(in the state message's body): :class:`~.membership.Membership` judges both. Messages of
+a later epoch of the same members (a re-plan a neighbour started first) are held, at
+most :data:`FUTURE_PER_SENDER` per member, and read when this node starts that epoch.
 """
 
 from __future__ import annotations
@@ -42,6 +47,10 @@ RECEIVE_SLICE_S = 0.05
 """Longest single wait for messages (the stop event is looked at in between)."""
 HELD_MESSAGES = 256
 """Most messages of a smaller, not yet confirmed epoch kept for when it is confirmed."""
+FUTURE_PER_SENDER = 8
+"""Most messages of a later epoch (a re-plan not started here yet) kept per member, the
+newest: a neighbour waits a round timeout for this node's message of each round, so a
+few rounds at most are sent before this node starts."""
 
 
 class Outcome(Enum):
@@ -51,6 +60,7 @@ class Outcome(Enum):
     REPLAN = "replan"
     EXCLUDED = "excluded"
     STOPPED = "stopped"
+    ABANDONED = "abandoned"  # told to (``EpochRunner.abandon``): a re-plan refused
 
 
 class EpochRunner:
@@ -96,15 +106,19 @@ class EpochRunner:
         self.stale_epoch = 0
         self.unconfirmed_epoch = 0
         self.too_early = 0  # of the epochs before this one
+        self.replan_refused = 0  # leader's announcements refused (the closed loop's)
         self._plan_rejected: dict[str, int] = {}  # of the epochs before this one
         self._plan_now: Mapping[str, int] = {}
         self._book: RoundBook | None = None
         self._carry: list[Envelope] = []
         self._held: deque[Envelope] = deque(maxlen=HELD_MESSAGES)
+        self._future: dict[int, deque[Envelope]] = {}
         self._views: dict[int, tuple[int, ...]] = {}
         self._since = 0.0
         self.on_status: Callable[[int, dict[str, Any]], None] | None = None
         """Also told every status heard (the closed loop's estimate consensus)."""
+        self.abandon: Callable[[], str | None] | None = None
+        """Asked while an epoch runs: a reason to abandon it (a re-plan refused), or None."""
 
     def rejections(self) -> dict[str, int]:
         """The mesh's rejections and the node's own."""
@@ -114,6 +128,7 @@ class EpochRunner:
         out["unconfirmed_epoch"] = self.unconfirmed_epoch
         out["plan_signature"] = 0 if self.seals is None else self.seals.rejected
         out["too_early"] = self.too_early + (0 if self._book is None else self._book.too_early)
+        out["replan_refused"] = self.replan_refused
         for reason in validation.REASONS:  # proposals refused by the checks, all epochs
             got = self._plan_rejected.get(reason, 0) + self._plan_now.get(reason, 0)
             out[f"plan_{reason}"] = got
@@ -140,6 +155,8 @@ class EpochRunner:
         for t in range(1, epoch.max_rounds):
             if self.stop.is_set():
                 return Outcome.STOPPED
+            if self._abandoned():
+                return Outcome.ABANDONED
             publish_state(self.bus, self.status, epoch, msg, seals=self.seals)
             started = self.clock()
             outcome = await self._gather(epoch, book, t)
@@ -191,7 +208,35 @@ class EpochRunner:
             self._plan_rejected[reason] = self._plan_rejected.get(reason, 0) + n
         self._plan_now = {}
         self._book = RoundBook(me, neighbours, epoch.schedule)
+        self._carry.extend(self._take_future(epoch.number))
         return self._book
+
+    def hold(self, env: Envelope) -> None:
+        """Keep a state message of a later epoch than this node's (bounded per member)."""
+        if env.kind != "state" or env.sender not in self.membership.members:
+            return
+        if env.epoch <= self.membership.epoch_number:
+            return
+        self._future.setdefault(env.sender, deque(maxlen=FUTURE_PER_SENDER)).append(env)
+
+    def _take_future(self, number: int) -> list[Envelope]:
+        """The held messages of epoch ``number``; those of later epochs stay held."""
+        taken: list[Envelope] = []
+        for sender in list(self._future):
+            queue = self._future[sender]
+            taken.extend(e for e in queue if e.epoch == number)
+            later = [e for e in queue if e.epoch > number]
+            if later:
+                self._future[sender] = deque(later, maxlen=FUTURE_PER_SENDER)
+            else:
+                del self._future[sender]
+        return taken
+
+    def _abandoned(self) -> bool:
+        why = None if self.abandon is None else self.abandon()
+        if why is not None:
+            log.warning("UAV %d: epoch %d abandoned: %s", self.me, self.status.epoch, why)
+        return why is not None
 
     async def _gather(self, epoch: Epoch, book: RoundBook, t: int) -> Outcome | None:
         """Receive until round t's expected messages are in, or the round times out."""
@@ -200,6 +245,8 @@ class EpochRunner:
         while not book.complete(t):
             if self.stop.is_set():
                 return Outcome.STOPPED
+            if self._abandoned():
+                return Outcome.ABANDONED
             left = deadline - self.clock()
             if left <= 0:
                 self.status.timeouts += 1
@@ -234,7 +281,10 @@ class EpochRunner:
         except (ValueError, TypeError, KeyError):
             self.malformed += 1
             return None
-        verdict = self.membership.judge(sm.epoch, epoch.members)
+        verdict = self.membership.judge(sm.epoch, epoch.members, env.epoch, epoch.number)
+        if verdict is Verdict.AHEAD:  # a re-plan it started before this node
+            self.hold(env)
+            return None
         if verdict is not Verdict.SAME:
             self._views[env.sender] = sm.epoch
         if verdict is Verdict.EXCLUDED:
@@ -276,20 +326,27 @@ class EpochRunner:
             return body
         return self.seals.open(body, tuple(members))
 
-    def _lose_silent(self, epoch: Epoch, book: RoundBook) -> bool:
-        """Drop the members lost by now (silent here, or reported lost by a majority);
-        True if there were any."""
+    def lost_now(
+        self, members: tuple[int, ...], neighbours: Iterable[int], since: float
+    ) -> tuple[set[int], set[int]]:
+        """The members lost by now: (silent here since ``since``, reported lost by a
+        majority); the membership rules, also between epochs (the closed loop)."""
         silent = self.membership.silent(
-            epoch.members,
+            members,
             self.bus.alive(),
             self.bus.last_heard(),
             self.clock(),
-            neighbours=book.neighbours,
+            neighbours=neighbours,
             peer_timeout_s=self.options.peer_timeout_s,
             round_timeout_s=self.options.round_timeout_s,
-            since=self._since,
+            since=since,
         )
-        reported = self.membership.reported_lost(epoch.members, self._all_views()) - {self.me}
+        return silent, self.membership.reported_lost(members, self._all_views()) - {self.me}
+
+    def _lose_silent(self, epoch: Epoch, book: RoundBook) -> bool:
+        """Drop the members lost by now (silent here, or reported lost by a majority);
+        True if there were any."""
+        silent, reported = self.lost_now(epoch.members, book.neighbours, self._since)
         lost = silent | reported
         if not lost:
             return False
@@ -344,8 +401,9 @@ def no_commit_message(neighbours: Iterable[int], heard_at: dict[int, int], epoch
 
 
 def _note_status(book: RoundBook, sender: int, body: dict[str, Any], epoch: Epoch) -> None:
-    """A neighbour's status of this epoch tells whether it committed or left its rounds."""
-    if body.get("members") == list(epoch.members):
+    """A neighbour's status of this epoch (its number and members) tells whether it
+    committed or left its rounds (a status of the plan before a re-plan does not)."""
+    if body.get("epoch") == epoch.number and body.get("members") == list(epoch.members):
         book.note_status(
             sender,
             committed=bool(body.get("committed")),

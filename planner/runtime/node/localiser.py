@@ -15,7 +15,8 @@ Status field ``emitter``::
     {"total": {"generation": int, "count": int, "mass": [floats], "weight": float},
      "enu_m": [e, n, u], "cov_m2": [9 floats, row-major], "sqrt_trace_m": float,
      "at_s": float, "bearings": int, "malformed": int, "dropped": int,
-     "replan": null | {"number": int, "around_enu_m": [...], "gain": float, "at_s": float}}
+     "replan": null | {...} (the leader's announcement, :mod:`.announce`),
+     "refused": null | int (the last re-plan this node refused or abandoned)}
 """
 
 from __future__ import annotations
@@ -94,6 +95,7 @@ class Localiser:
         self.received = self.malformed = self.dropped = 0
         self.absorbed = self.ignored = 0
         self.replan: dict[str, Any] | None = None
+        self.refused: int | None = None
         self._last: dict[str, Any] | None = None
 
     # -- input ------------------------------------------------------------------------
@@ -173,4 +175,5 @@ class Localiser:
             "malformed": self.malformed,
             "dropped": self.dropped,
             "replan": self.replan,
+            "refused": self.refused,
         }

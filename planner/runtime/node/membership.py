@@ -1,7 +1,12 @@
 """Who is in the formation: joining, losing a member, following a peer's smaller epoch.
 
-An *epoch* is one planning attempt over a fixed member set; its number is the count of
-members lost, so every survivor numbers it the same. Whether a member is alive is judged
+An *epoch* is one planning attempt over a fixed member set. Its identity is its number
+and its member list together: the number is the count of members lost plus the number of
+the last re-plan started (the leader's announcement, :mod:`.loop`), so it grows strictly
+with every loss and every re-plan, and every node that has lost the same members and
+started the same re-plan numbers it the same; the first plan's epochs are numbered by
+their losses alone. The number travels in every message's header, the member list in
+the state message's body. Whether a member is alive is judged
 from its authentic messages alone (its signed heartbeats, ``beat``, arrive every status
 period even between rounds): a member this node has not heard from past the peer timeout
 is lost (a neighbour, whose messages the rounds wait for, or a member whose liveliness
@@ -37,6 +42,7 @@ class Verdict(Enum):
     """What a state message's member list means to this node."""
 
     SAME = "same"
+    AHEAD = "ahead"  # the same members, a later number: a re-plan not started here yet
     FOLLOW = "follow"
     EXCLUDED = "excluded"
     STALE = "stale"
@@ -50,18 +56,42 @@ class Membership:
         self.all = tuple(sorted(members))
         self.members = self.all
         self.lost: set[int] = set()
+        self.replans = 0
+        """The number of the last re-plan started (announced by the leader)."""
 
     @property
     def epoch_number(self) -> int:
-        """The number of the epoch of the current members (members lost so far)."""
-        return len(self.all) - len(self.members)
+        """The number of the epoch of the current members: members lost so far plus the
+        last re-plan's number."""
+        return len(self.all) - len(self.members) + self.replans
 
-    def judge(self, theirs: Iterable[int], ours: tuple[int, ...]) -> Verdict:
-        """Compare a message's member list with the epoch's (``ours``)."""
+    def start_replan(self, number: int) -> None:
+        """Re-plan ``number`` is started (or refused): the epochs count it from now on."""
+        self.replans = max(self.replans, number)
+
+    def judge(
+        self,
+        theirs: Iterable[int],
+        ours: tuple[int, ...],
+        their_number: int | None = None,
+        our_number: int | None = None,
+    ) -> Verdict:
+        """Compare a message's epoch (member list and number) with this node's (``ours``).
+
+        The same members under a later number are a re-plan this node has not started
+        (``AHEAD``), under an earlier one an old epoch (``STALE``). Without numbers only
+        the member lists are compared.
+        """
         theirs = tuple(theirs)
+        numbered = their_number is not None and our_number is not None
         if theirs == ours:
-            return Verdict.SAME
+            if not numbered or their_number == our_number:
+                return Verdict.SAME
+            assert their_number is not None and our_number is not None
+            return Verdict.AHEAD if their_number > our_number else Verdict.STALE
         if set(theirs) < set(ours):
+            if numbered and their_number < our_number:  # type: ignore[operator]
+                return Verdict.STALE  # a smaller epoch of an earlier re-plan
             return Verdict.FOLLOW if self.me in theirs else Verdict.EXCLUDED
         return Verdict.STALE
 

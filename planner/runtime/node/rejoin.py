@@ -5,10 +5,11 @@ On start, before it plans, a node looks for what an earlier life of it left:
 - **its stored plan** (``<state-dir>/<mission>-uav<id>-plan.json``) with the session
   file beside it (``…-session.json``: the digest of the mission key the plan was made
   under, the plan's digest and whether the mission upload was verified). The plan is
-  used again if it reads, its digest is that of its ``x``, its epoch number is that of
-  its member list, this UAV is a member, and it was made under the same mission key; the
-  node then announces itself committed and re-uploads (or re-verifies) its mission. A
-  plan that does not check out is never flown: the node logs why and plans anew.
+  used again if it reads, its digest is that of its ``x``, its epoch number is at
+  least the count of members it lost (re-plans add to it), this UAV is a member, and it
+  was made under the same mission key; the node then announces itself committed and
+  re-uploads (or re-verifies) its mission. A plan that does not check out is never
+  flown: the node logs why and plans anew.
 - **the formation's state**, from the members' signed heartbeats: if a majority of the
   other members have committed one plan (same digest and member list), the node asks
   one of them for it (info query), checks it and adopts it, or, if the plan leaves it
@@ -86,7 +87,8 @@ def check_plan(plan: Plan, scenario: Scenario, me: int, where: str) -> None:
         raise PlannerError(f"{where}: its digest {c.plan_digest} is not that of its plan")
     if not set(c.members) <= set(scenario.uav_ids):
         raise PlannerError(f"{where}: members {list(c.members)} are not the scenario's")
-    if c.epoch != len(scenario.uav_ids) - len(c.members):
+    lost = len(scenario.uav_ids) - len(c.members)
+    if c.epoch < lost:  # the number is the members lost plus the re-plans started
         raise PlannerError(f"{where}: epoch {c.epoch} does not match its {len(c.members)} members")
     if me not in c.members or tuple(u.id for u in plan.uavs) != tuple(sorted(c.members)):
         raise PlannerError(f"{where}: UAV {me} is not a member of it")
@@ -163,7 +165,7 @@ def judge_beats(beats: Mapping[int, Envelope], scenario: Scenario, me: int) -> F
             commits.setdefault(key, []).append(j)
     for (digest, members), holders in commits.items():
         if isinstance(digest, str) and len(holders) >= need:
-            epoch = len(scenario.uav_ids) - len(members)
+            epoch = max(beats[j].epoch for j in holders)
             return Formation("committed", digest, members, epoch, tuple(holders))
     return Formation("busy", epoch=epoch) if busy >= need else Formation("fresh")
 

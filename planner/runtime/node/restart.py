@@ -129,11 +129,12 @@ class Restarts:
             uploaded,
         )
 
-    async def _upload(self, plan: Plan) -> None:
-        """Upload this UAV's mission of ``plan`` and verify it (phases uploading, verified)."""
+    async def _upload(self, plan: Plan) -> int:
+        """Upload this UAV's mission of ``plan`` and verify it (phases uploading, verified);
+        the number of items verified (0: not uploaded, the node is stopping)."""
         assert self.vehicle is not None
         if self._stop.is_set():
-            return
+            return 0
         self.status.phase = "uploading"
         try:
             items = await self.vehicle.upload(plan)
@@ -144,3 +145,4 @@ class Restarts:
         self.status.verified = True
         self.status.phase = "verified"
         log.info("UAV %d: %d mission items uploaded and verified", self.me, items)
+        return items
