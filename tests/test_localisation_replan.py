@@ -202,25 +202,19 @@ def test_epoch_identity_grows_with_losses_and_replans_and_orders_messages():
 
 
 def test_messages_of_a_later_epoch_are_held_bounded_and_read_when_it_starts():
-    from planner.runtime.node import epoch as ep
+    from planner.runtime.node.ahead import FUTURE_PER_SENDER, AheadMessages
 
-    class Runner:  # only what hold and _take_future use
-        hold = ep.EpochRunner.hold
-        _take_future = ep.EpochRunner._take_future
-
-    r = Runner()
-    r.membership = Membership(2, (1, 2, 3))
-    r._future = {}
+    ahead = AheadMessages(Membership(2, (1, 2, 3)))
 
     def env(sender, number, rnd):
         return Envelope("m", sender, "state", rnd, rnd, {}, epoch=number)
 
     for rnd in range(50):  # a flood from one member: only the newest are kept
-        r.hold(env(1, 1, rnd))
-    r.hold(env(3, 2, 0))
-    r.hold(env(3, 0, 0))  # not later than this node's epoch: not kept
-    r.hold(env(9, 1, 0))  # not a member
-    assert len(r._future[1]) == ep.FUTURE_PER_SENDER and 9 not in r._future
-    taken = r._take_future(1)
-    assert [e.round for e in taken] == list(range(50 - ep.FUTURE_PER_SENDER, 50))
-    assert list(r._future) == [3] and r._take_future(2)[0].sender == 3
+        ahead.hold(env(1, 1, rnd))
+    ahead.hold(env(3, 2, 0))
+    ahead.hold(env(3, 0, 0))  # not later than this node's epoch: not kept
+    ahead.hold(env(9, 1, 0))  # not a member
+    assert ahead.held(1) == FUTURE_PER_SENDER and ahead.held(9) == 0 and ahead.held(3) == 1
+    taken = ahead.take(1)
+    assert [e.round for e in taken] == list(range(50 - FUTURE_PER_SENDER, 50))
+    assert ahead.held(1) == 0 and ahead.take(2)[0].sender == 3 and ahead.held(3) == 0

@@ -1,8 +1,9 @@
 """A node started again, in process (memory mesh, virtual time): after the commit it
 resumes its stored plan without re-planning anybody; killed during its upload it uploads
-again and verifies; killed while the formation plans it says in one line that it cannot
-rejoin and exits 3 while the others plan around it; with its state lost after the
-commit it adopts the plan the others committed."""
+again and verifies; killed while the formation plans it rejoins: the others take it
+back into a new epoch and the whole formation commits the plan of a fresh start (or, not
+taken back, it says so in one line and exits 3 while the others plan around it); with
+its state lost after the commit it adopts the plan the others committed."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from inprocess import Formation
 from links.mavlink.mock.config import MockConfig, Persona
 from planner.assemble import build_epoch
 from planner.core.frames import enu_to_geodetic
-from planner.runtime.node import EXIT_OK
+from planner.runtime.node import EXIT_OK, membership
 from planner.runtime.node.service import EXIT_CANNOT_REJOIN
 from planner.runtime.simulate import simulate
 from planner.scenario import Scenario, load_scenario
@@ -84,8 +85,7 @@ def test_killed_during_its_upload_it_uploads_again_and_verifies(tmp_path):
     assert again.exit_codes[AGAIN] == EXIT_OK
 
 
-def test_killed_while_the_formation_plans_it_cannot_rejoin_and_says_so(tmp_path):
-    survivors = [i for i in IDS if i != AGAIN]
+def _restart_midway(until_done):
     restarted_at: list[float] = []
 
     async def restart(f: Formation) -> None:
@@ -94,21 +94,51 @@ def test_killed_while_the_formation_plans_it_cannot_rejoin_and_says_so(tmp_path)
         f.kill(AGAIN)
         f.start_again(AGAIN)
         restarted_at.append(f.now)
-        await f.until(lambda f: AGAIN in f.exit_codes)
+        await f.until(until_done)
         restarted_at.append(f.now)
 
-    form = Formation(
+    return restart, restarted_at
+
+
+def _midway_formation(tmp_path: Path) -> Formation:
+    return Formation(
         SCENARIO, tmp_path, key=KEY, round_period_s=0.1, peer_timeout_s=1.5, round_timeout_s=2.0
     )
+
+
+def test_killed_while_the_formation_plans_it_rejoins_in_a_new_epoch(tmp_path):
+    restart, restarted_at = _restart_midway(lambda f: f.all_phase("committed"))
+    form = _midway_formation(tmp_path)
+    form.run(until=lambda f: len(restarted_at) == 2, script=restart)
+    numbers = {form.status(i).epoch for i in IDS}
+    assert len(numbers) == 1 and numbers.pop() >= 1  # one new epoch, numbered alike
+    epoch = build_epoch(SCENARIO, IDS, 1)  # the whole formation, as a fresh start plans it
+    expected = simulate(
+        epoch.problem, epoch.schedule, epoch.config, max_rounds=epoch.max_rounds, record=False
+    ).x
+    assert expected is not None
+    for uid in IDS:
+        plan = form.plan(uid)
+        assert plan["members"] == list(IDS) and plan["x"] == [float(v) for v in expected]
+    st = form.status(AGAIN)
+    assert st.error is None and st.joined_s is not None
+    assert form.exit_codes == dict.fromkeys(IDS, EXIT_OK)
+
+
+def test_not_taken_back_it_says_so_in_one_line_within_the_timeouts(tmp_path, monkeypatch):
+    monkeypatch.setattr(membership, "REJOINS_PER_MEMBER", 0)  # the others never take it back
+    survivors = [i for i in IDS if i != AGAIN]
+    restart, restarted_at = _restart_midway(lambda f: AGAIN in f.exit_codes)
+    form = _midway_formation(tmp_path)
     form.run(
-        until=lambda f: f.all_phase("committed", ids=survivors) and AGAIN in f.exit_codes,
+        until=lambda f: f.all_phase("committed", ids=survivors) and len(restarted_at) == 2,
         script=restart,
     )
     st = form.status(AGAIN)
     assert st.phase == "failed" and "cannot rejoin" in (st.error or "")
     assert "\n" not in (st.error or "")
     assert form.exit_codes[AGAIN] == EXIT_CANNOT_REJOIN
-    assert restarted_at[1] - restarted_at[0] < 1.5  # within the peer timeout
+    assert restarted_at[1] - restarted_at[0] < 1.5 + 2.0 + 0.5  # peer + round timeout
     assert not (form.state_dir / f"{SCENARIO.name}-uav{AGAIN}-plan.json").exists()
     epoch = build_epoch(SCENARIO, survivors, 1)
     expected = simulate(
@@ -146,3 +176,28 @@ def test_its_state_lost_after_the_commit_it_adopts_the_formations_plan(tmp_path)
     assert mine["committed_by"] == AGAIN and mine["members"] == list(IDS)
     assert form.status(AGAIN).committed and form.status(AGAIN).joined_s is None
     assert form.exit_codes == dict.fromkeys(IDS, EXIT_OK)
+
+
+def test_taking_a_member_back_numbers_the_epoch_alike_whether_it_was_lost_or_not():
+    from links.mesh.wire import Envelope
+
+    def beat(j, phase):
+        return Envelope("m", j, "beat", 1, 1, {"phase": phase}, epoch=0)
+
+    noticed, not_yet = membership.Membership(1, (1, 2, 3)), membership.Membership(2, (1, 2, 3))
+    noticed.lose({3})  # one node had found UAV 3 silent, the other not yet
+    beats = {3: beat(3, membership.REJOINING)}
+    for m in (noticed, not_yet):
+        back, gone = m.rejoining(beats, {3: 10.0}, 10.5, 1.5)
+        assert (back, gone) == ({3}, set())
+        m.take_back(back)
+        assert m.members == (1, 2, 3) and m.epoch_number == 2
+        assert m.rejoining(beats, {3: 10.0}, 10.5, 1.5) == (set(), set())  # once a life
+    assert not_yet.rejoining(beats, {3: 10.0}, 20.0, 1.5) == (set(), set())  # stale beat
+    m = membership.Membership(1, (1, 2, 3))
+    for _ in range(membership.REJOINS_PER_MEMBER):  # it restarts again and again
+        m.rejoining({3: beat(3, "planning")}, {3: 10.0}, 10.5, 1.5)  # a new life
+        back, _ = m.rejoining(beats, {3: 10.0}, 10.5, 1.5)
+        m.take_back(back)
+    m.rejoining({3: beat(3, "planning")}, {3: 10.0}, 10.5, 1.5)
+    assert m.rejoining(beats, {3: 10.0}, 10.5, 1.5) == (set(), {3})  # too often: lost

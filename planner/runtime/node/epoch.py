@@ -12,7 +12,7 @@ marked final and leave.
 An epoch is told apart by its number (in every message's header) and its member list
 (in the state message's body): :class:`~.membership.Membership` judges both. Messages of
 a later epoch of the same members (a re-plan a neighbour started first) are held, at
-most :data:`FUTURE_PER_SENDER` per member, and read when this node starts that epoch.
+most eight per member (:mod:`.ahead`), and read when this node starts that epoch.
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from planner.core import dsspa, validation
 from planner.core.message import StateMessage
 from planner.errors import PlannerError
 from planner.plan.document import plan_digest
+from planner.runtime.node.ahead import AheadMessages
 from planner.runtime.node.membership import Membership, Verdict
 from planner.runtime.node.mesh import LISTENED_KINDS, ScheduleLinks, publish_state
 from planner.runtime.node.options import NodeOptions
@@ -47,10 +48,6 @@ RECEIVE_SLICE_S = 0.05
 """Longest single wait for messages (the stop event is looked at in between)."""
 HELD_MESSAGES = 256
 """Most messages of a smaller, not yet confirmed epoch kept for when it is confirmed."""
-FUTURE_PER_SENDER = 8
-"""Most messages of a later epoch (a re-plan not started here yet) kept per member, the
-newest: a neighbour waits a round timeout for this node's message of each round, so a
-few rounds at most are sent before this node starts."""
 
 
 class Outcome(Enum):
@@ -112,7 +109,7 @@ class EpochRunner:
         self._book: RoundBook | None = None
         self._carry: list[Envelope] = []
         self._held: deque[Envelope] = deque(maxlen=HELD_MESSAGES)
-        self._future: dict[int, deque[Envelope]] = {}
+        self.ahead = AheadMessages(membership)
         self._views: dict[int, tuple[int, ...]] = {}
         self._since = 0.0
         self.on_status: Callable[[int, dict[str, Any]], None] | None = None
@@ -164,7 +161,7 @@ class EpochRunner:
                 return outcome
             if self.stop.is_set():  # peers that stop too fall silent: no re-plan now
                 return Outcome.STOPPED
-            if self._lose_silent(epoch, book):
+            if self._lose_silent(epoch, book) or self._take_back():
                 self._carry = list(self._held)
                 return Outcome.REPLAN
             left = self.options.round_period_s - (self.clock() - started)
@@ -208,29 +205,12 @@ class EpochRunner:
             self._plan_rejected[reason] = self._plan_rejected.get(reason, 0) + n
         self._plan_now = {}
         self._book = RoundBook(me, neighbours, epoch.schedule)
-        self._carry.extend(self._take_future(epoch.number))
+        self._carry.extend(self.ahead.take(epoch.number))
         return self._book
 
     def hold(self, env: Envelope) -> None:
         """Keep a state message of a later epoch than this node's (bounded per member)."""
-        if env.kind != "state" or env.sender not in self.membership.members:
-            return
-        if env.epoch <= self.membership.epoch_number:
-            return
-        self._future.setdefault(env.sender, deque(maxlen=FUTURE_PER_SENDER)).append(env)
-
-    def _take_future(self, number: int) -> list[Envelope]:
-        """The held messages of epoch ``number``; those of later epochs stay held."""
-        taken: list[Envelope] = []
-        for sender in list(self._future):
-            queue = self._future[sender]
-            taken.extend(e for e in queue if e.epoch == number)
-            later = [e for e in queue if e.epoch > number]
-            if later:
-                self._future[sender] = deque(later, maxlen=FUTURE_PER_SENDER)
-            else:
-                del self._future[sender]
-        return taken
+        self.ahead.hold(env)
 
     def _abandoned(self) -> bool:
         why = None if self.abandon is None else self.abandon()
@@ -255,6 +235,8 @@ class EpochRunner:
             outcome = self._absorb(envs, epoch, book)
             if outcome is None and self._held and self._lose_silent(epoch, book):
                 self._carry = list(self._held)  # the smaller epoch held is confirmed now
+                outcome = Outcome.REPLAN
+            if outcome is None and self._take_back():
                 outcome = Outcome.REPLAN
             if outcome is not None:
                 return outcome
@@ -354,6 +336,23 @@ class EpochRunner:
         how = "silent" if not reported - silent else "reported lost by a majority"
         log.warning("UAV %d: lost members %s (%s); re-planning", self.me, sorted(lost), how)
         return True
+
+    def _take_back(self) -> bool:
+        """Take back the members started again that say they rejoin (or lose them, taken
+        back too often); True if the members changed."""
+        found, gone = self.membership.rejoining(
+            self.bus.latest("beat"),
+            self.bus.last_heard(),
+            self.clock(),
+            self.options.peer_timeout_s,
+        )
+        if gone:
+            self.membership.lose(gone)
+            log.warning("UAV %d: members %s started again too often: lost", self.me, sorted(gone))
+        if found:
+            self.membership.take_back(found)
+            log.warning("UAV %d: members %s rejoin; re-planning with them", self.me, sorted(found))
+        return bool(found or gone)
 
     def _report(self, epoch: Epoch, state: dsspa.NodeState, t: int) -> None:
         st = self.status

@@ -15,7 +15,11 @@ On start, before it plans, a node looks for what an earlier life of it left:
   one of them for it (info query), checks it and adopts it, or, if the plan leaves it
   out, says so and exits non-zero. If a majority is planning already, the formation
   started without this node's state (it restarted mid-plan): it cannot rejoin that
-  epoch and says so; the others plan around it.
+  epoch: it announces itself rejoining (phase ``rejoining`` in its heartbeat), the
+  others take it back (:mod:`.membership`) and start a new epoch that includes it, and it
+  joins that epoch once a majority of the other members' heartbeats name it (the same
+  number and members, itself among them); if none does within the peer and round
+  timeouts, it says so in one line and exits 3.
 
 A majority is needed each time, so one member cannot make a restarted node quit or fly
 a plan of its choosing.
@@ -170,10 +174,35 @@ def judge_beats(beats: Mapping[int, Envelope], scenario: Scenario, me: int) -> F
     return Formation("busy", epoch=epoch) if busy >= need else Formation("fresh")
 
 
-def busy_message(me: int, formation: Formation) -> str:
+def taken_back(
+    beats: Mapping[int, Envelope], scenario: Scenario, me: int, after: int
+) -> tuple[int, tuple[int, ...]] | None:
+    """The epoch (number, members) numbered after ``after`` (the one this node's rounds
+    were lost in) that a majority of the other members' heartbeats name with this node
+    among the members, or None."""
+    others = [j for j in scenario.uav_ids if j != me]
+    need = len(others) // 2 + 1
+    votes: dict[tuple[int, tuple[int, ...]], int] = {}
+    for j in others:
+        env = beats.get(j)
+        members = None if env is None else env.body.get("members")
+        if env is None or env.body.get("phase") != "planning" or not isinstance(members, list):
+            continue
+        ids = tuple(m for m in members if type(m) is int)
+        if me in ids and len(ids) == len(members) and env.epoch > after:
+            key = (env.epoch, ids)
+            votes[key] = votes.get(key, 0) + 1
+    for key, n in votes.items():
+        if n >= need:
+            return key
+    return None
+
+
+def busy_message(me: int, formation: Formation, wait_s: float) -> str:
     return (
         f"UAV {me} started again while its formation plans (epoch {formation.epoch}): "
-        "its rounds are lost, it cannot rejoin; the others plan around it"
+        f"no majority took it back into a new epoch within {wait_s:g} s, it cannot "
+        "rejoin; the others plan around it"
     )
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import logging
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -14,6 +15,8 @@ from links.mesh.errors import MeshError
 from planner.errors import PlannerError
 from planner.plan.document import Plan, store_plan
 from planner.runtime.node import rejoin
+from planner.runtime.node.membership import JOIN_POLL_S, REJOINING, Membership
+from planner.runtime.node.timing import pause
 
 if TYPE_CHECKING:
     from links.mesh.bus import Bus
@@ -36,7 +39,9 @@ class Restarts:
     vehicle: VehicleAdapter | None
     plan: Plan | None
     plan_path: Path | None
+    membership: Membership
     _stop: asyncio.Event
+    _clock: Callable[[], float]
 
     async def _open_mesh(self) -> object:  # the node's
         raise NotImplementedError
@@ -87,16 +92,17 @@ class Restarts:
         st.epoch, st.members, st.plan_digest = c.epoch, list(c.members), c.plan_digest
         st.phase = "committed"
 
-    async def _rejoin(self, formation: rejoin.Formation) -> None:
-        """Started again while the formation plans or after it committed: adopt the
-        majority's committed plan (asked of one of its holders), or say why not.
+    async def _rejoin(self, formation: rejoin.Formation) -> bool:
+        """Started again while the formation plans or after it committed: be taken back
+        into a new epoch (True: plan on), or adopt the majority's committed plan (asked of
+        one of its holders; False), or say why not.
 
         Raises:
             RejoinError: it cannot rejoin (exit status 3).
         """
         assert self.bus is not None
         if formation.kind != "committed":
-            raise rejoin.RejoinError(rejoin.busy_message(self.me, formation))
+            return await self._rejoin_epoch(formation)
         for holder in formation.holders:
             try:
                 info = await asyncio.to_thread(self.bus.get_info, holder, 2.0)
@@ -113,10 +119,39 @@ class Restarts:
             log.info("UAV %d: adopted the formation's committed plan %s", self.me, formation.digest)
             if self.vehicle is not None:
                 await self._upload(plan)
-            return
+            return False
         raise rejoin.RejoinError(
             f"the formation committed plan {formation.digest}, but no member sent it"
         )
+
+    async def _rejoin_epoch(self, formation: rejoin.Formation) -> bool:
+        """Say it rejoins (its heartbeat's phase) until a majority of the others plan a
+        new epoch with it; take that epoch (True), or False if stopped first.
+
+        Raises:
+            RejoinError: no majority took it back within the peer and round timeouts.
+        """
+        assert self.bus is not None
+        self.status.phase = REJOINING
+        log.info(
+            "UAV %d: started again while its formation plans (epoch %d): rejoining",
+            self.me,
+            formation.epoch,
+        )
+        wait = self.options.peer_timeout_s + self.options.round_timeout_s
+        deadline = self._clock() + wait
+        while not self._stop.is_set():
+            beats = self.bus.latest("beat")
+            found = rejoin.taken_back(beats, self.scenario, self.me, formation.epoch)
+            if found is not None:
+                number, members = found
+                self.membership.adopt(members, number)
+                log.info("UAV %d: taken back into epoch %d with %s", self.me, number, members)
+                return True
+            if self._clock() > deadline:
+                raise rejoin.RejoinError(rejoin.busy_message(self.me, formation, wait))
+            await pause(self._stop, JOIN_POLL_S)
+        return False
 
     def _session(self, plan: Plan, *, uploaded: bool) -> None:
         assert plan.commit is not None

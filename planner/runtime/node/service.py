@@ -248,8 +248,9 @@ class Node(Restarts):
 
         timeout = self.options.join_timeout_s
         if not await join(bus, peers, timeout, self._clock, self._stop, interrupt=restarted):
-            if seen:
-                await self._rejoin(seen[0])
+            if seen and await self._rejoin(seen[0]):  # taken back into a new epoch
+                self.status.joined_s = self._clock()
+                return True
             return False
         self.status.joined_s = self._clock()
         log.info("UAV %d: all %d members joined", self.me, len(config.members))
