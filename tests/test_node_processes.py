@@ -90,10 +90,11 @@ def test_a_killed_process_is_replanned_around(tmp_path):
     assert all(form.exit_codes[i] == 0 for i in survivors), form.exit_codes
 
 
-def test_processes_started_again_resume_after_the_commit_and_exit_3_mid_plan(tmp_path):
+def test_processes_started_again_rejoin_mid_plan_and_resume_after_the_commit(tmp_path):
     """Two restarts by SIGTERM and the same command line: UAV 4 while the formation plans
-    (it exits 3 with one line within the peer timeout, the others plan without it), then
-    UAV 2 after the commit (it resumes its stored plan: no epoch joined, exit 0)."""
+    (it says it rejoins, the others take it back into a new epoch and all commit one plan
+    with it), then UAV 2 after the commit (it resumes its stored plan: no epoch joined,
+    exit 0)."""
     path = SCENARIOS / "paper-exp1.toml"
     extra = ["--peer-timeout", "1.5", "--round-period", "0.5"]
     with NodeFormation(path, tmp_path, extra=extra) as form:
@@ -107,9 +108,7 @@ def test_processes_started_again_resume_after_the_commit_and_exit_3_mid_plan(tmp
         )
         assert mid, form.logs()
         assert form.restart(4) == 1  # stopped before it had a plan
-        assert form.procs[4].popen.wait(30.0) == 3, form.logs()  # exit status 3
-        survivors = [i for i in ids if i != 4]
-        assert form.wait(lambda o: form.all_phase(DONE, survivors), 180.0), form.logs()
+        assert form.wait(lambda o: form.all_phase(DONE, ids), 180.0), form.logs()
         digest = form.plan(2)["plan_digest"]
         assert form.restart(2) == 0
         again = form.wait(
@@ -121,9 +120,9 @@ def test_processes_started_again_resume_after_the_commit_and_exit_3_mid_plan(tmp
         )
         assert again, form.logs()
         assert form.observer.statuses[2]["plan_digest"] == digest
-        form.exit_codes[4] = form.procs[4].stop(5.0)  # exited already: closes its files
     log4 = (tmp_path / "logs" / "node4-restarted.log").read_text(encoding="utf-8")
-    assert "cannot rejoin" in log4 and "Traceback" not in log4
-    assert sum("cannot rejoin" in line for line in log4.splitlines()) == 1
-    assert all(form.plan(i)["members"] == survivors for i in survivors)
-    assert all(form.exit_codes[i] == 0 for i in survivors), form.exit_codes
+    assert "rejoining" in log4 and "taken back into epoch" in log4 and "Traceback" not in log4
+    plans = [form.plan(i) for i in sorted(ids)]
+    assert all(p["members"] == sorted(ids) for p in plans)
+    assert len({p["plan_digest"] for p in plans}) == 1 and plans[0]["epoch"] >= 1
+    assert all(form.exit_codes[i] == 0 for i in ids), form.exit_codes

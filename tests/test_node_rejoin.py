@@ -16,6 +16,7 @@ from links.mavlink.mock.config import MockConfig, Persona
 from planner.assemble import build_epoch
 from planner.core.frames import enu_to_geodetic
 from planner.runtime.node import EXIT_OK, membership
+from planner.runtime.node.restart import REJOIN_BUILD_S
 from planner.runtime.node.service import EXIT_CANNOT_REJOIN
 from planner.runtime.simulate import simulate
 from planner.scenario import Scenario, load_scenario
@@ -138,7 +139,8 @@ def test_not_taken_back_it_says_so_in_one_line_within_the_timeouts(tmp_path, mon
     assert st.phase == "failed" and "cannot rejoin" in (st.error or "")
     assert "\n" not in (st.error or "")
     assert form.exit_codes[AGAIN] == EXIT_CANNOT_REJOIN
-    assert restarted_at[1] - restarted_at[0] < 1.5 + 2.0 + 0.5  # peer + round timeout
+    waited = restarted_at[1] - restarted_at[0]  # peer + round timeout + the others' build
+    assert waited < 1.5 + 2.0 + REJOIN_BUILD_S + 0.5
     assert not (form.state_dir / f"{SCENARIO.name}-uav{AGAIN}-plan.json").exists()
     epoch = build_epoch(SCENARIO, survivors, 1)
     expected = simulate(

@@ -27,6 +27,10 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("parallax.node")
 
+REJOIN_BUILD_S = 10.0
+"""Time the others may take, beyond the peer and round timeouts, to see a rejoining
+node's heartbeat and build the new epoch (a loaded companion computer, 19 UAVs)."""
+
 
 class Restarts:
     """The restart half of the node (uses the node's attributes named below)."""
@@ -129,7 +133,8 @@ class Restarts:
         new epoch with it; take that epoch (True), or False if stopped first.
 
         Raises:
-            RejoinError: no majority took it back within the peer and round timeouts.
+            RejoinError: no majority took it back within the peer and round timeouts
+                (and :data:`REJOIN_BUILD_S`).
         """
         assert self.bus is not None
         self.status.phase = REJOINING
@@ -138,7 +143,7 @@ class Restarts:
             self.me,
             formation.epoch,
         )
-        wait = self.options.peer_timeout_s + self.options.round_timeout_s
+        wait = self.options.peer_timeout_s + self.options.round_timeout_s + REJOIN_BUILD_S
         deadline = self._clock() + wait
         while not self._stop.is_set():
             beats = self.bus.latest("beat")
