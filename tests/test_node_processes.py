@@ -96,7 +96,9 @@ def test_processes_started_again_rejoin_mid_plan_and_resume_after_the_commit(tmp
     with it), then UAV 2 after the commit (it resumes its stored plan: no epoch joined,
     exit 0)."""
     path = SCENARIOS / "paper-exp1.toml"
-    extra = ["--peer-timeout", "1.5", "--round-period", "0.5"]
+    # a peer timeout well above a loaded machine's scheduling stalls: the test is about
+    # the rejoin, not about members found silent while 9 processes share 2 cores
+    extra = ["--peer-timeout", "4.0", "--round-period", "0.5"]
     with NodeFormation(path, tmp_path, extra=extra) as form:
         ids = form.scenario.uav_ids
         mid = form.wait(
