@@ -36,8 +36,9 @@ exit status:
      formation, upload refused or not verified (the reason is logged as an ERROR line)
   2  bad input: scenario, node configuration, option or vehicle URL, no mission key on
      non-loopback endpoints without --insecure (one line naming it)
-  3  started again, it cannot rejoin: its formation plans already, or committed a plan
-     without it (one line; do not restart it: RestartPreventExitStatus=3)
+  3  started again, it cannot rejoin: no majority took it back into a new epoch, or the
+     formation committed a plan without it (one line; do not restart it:
+     RestartPreventExitStatus=3)
   130  interrupted (Ctrl-C) before the node started"""
 """The node's exit statuses, shown by ``parallax node --help``."""
 
