@@ -5,16 +5,21 @@ On start, before it plans, a node looks for what an earlier life of it left:
 - **its stored plan** (``<state-dir>/<mission>-uav<id>-plan.json``) with the session
   file beside it (``…-session.json``: the digest of the mission key the plan was made
   under, the plan's digest and whether the mission upload was verified). The plan is
-  used again if it reads, its digest is that of its ``x``, its epoch number is that of
-  its member list, this UAV is a member, and it was made under the same mission key; the
-  node then announces itself committed and re-uploads (or re-verifies) its mission. A
-  plan that does not check out is never flown: the node logs why and plans anew.
+  used again if it reads, its digest is that of its ``x``, its epoch number is at
+  least the count of members it lost (re-plans add to it), this UAV is a member, and it
+  was made under the same mission key; the node then announces itself committed and
+  re-uploads (or re-verifies) its mission. A plan that does not check out is never
+  flown: the node logs why and plans anew.
 - **the formation's state**, from the members' signed heartbeats: if a majority of the
   other members have committed one plan (same digest and member list), the node asks
   one of them for it (info query), checks it and adopts it, or, if the plan leaves it
   out, says so and exits non-zero. If a majority is planning already, the formation
   started without this node's state (it restarted mid-plan): it cannot rejoin that
-  epoch and says so; the others plan around it.
+  epoch: it announces itself rejoining (phase ``rejoining`` in its heartbeat), the
+  others take it back (:mod:`.membership`) and start a new epoch that includes it, and it
+  joins that epoch once a majority of the other members' heartbeats name it (the same
+  number and members, itself among them); if none does within the peer and round
+  timeouts, it says so in one line and exits 3.
 
 A majority is needed each time, so one member cannot make a restarted node quit or fly
 a plan of its choosing.
@@ -86,7 +91,8 @@ def check_plan(plan: Plan, scenario: Scenario, me: int, where: str) -> None:
         raise PlannerError(f"{where}: its digest {c.plan_digest} is not that of its plan")
     if not set(c.members) <= set(scenario.uav_ids):
         raise PlannerError(f"{where}: members {list(c.members)} are not the scenario's")
-    if c.epoch != len(scenario.uav_ids) - len(c.members):
+    lost = len(scenario.uav_ids) - len(c.members)
+    if c.epoch < lost:  # the number is the members lost plus the re-plans started
         raise PlannerError(f"{where}: epoch {c.epoch} does not match its {len(c.members)} members")
     if me not in c.members or tuple(u.id for u in plan.uavs) != tuple(sorted(c.members)):
         raise PlannerError(f"{where}: UAV {me} is not a member of it")
@@ -163,15 +169,40 @@ def judge_beats(beats: Mapping[int, Envelope], scenario: Scenario, me: int) -> F
             commits.setdefault(key, []).append(j)
     for (digest, members), holders in commits.items():
         if isinstance(digest, str) and len(holders) >= need:
-            epoch = len(scenario.uav_ids) - len(members)
+            epoch = max(beats[j].epoch for j in holders)
             return Formation("committed", digest, members, epoch, tuple(holders))
     return Formation("busy", epoch=epoch) if busy >= need else Formation("fresh")
 
 
-def busy_message(me: int, formation: Formation) -> str:
+def taken_back(
+    beats: Mapping[int, Envelope], scenario: Scenario, me: int, after: int
+) -> tuple[int, tuple[int, ...]] | None:
+    """The epoch (number, members) numbered after ``after`` (the one this node's rounds
+    were lost in) that a majority of the other members' heartbeats name with this node
+    among the members, or None."""
+    others = [j for j in scenario.uav_ids if j != me]
+    need = len(others) // 2 + 1
+    votes: dict[tuple[int, tuple[int, ...]], int] = {}
+    for j in others:
+        env = beats.get(j)
+        members = None if env is None else env.body.get("members")
+        if env is None or env.body.get("phase") != "planning" or not isinstance(members, list):
+            continue
+        ids = tuple(m for m in members if type(m) is int)
+        if me in ids and len(ids) == len(members) and env.epoch > after:
+            key = (env.epoch, ids)
+            votes[key] = votes.get(key, 0) + 1
+    for key, n in votes.items():
+        if n >= need:
+            return key
+    return None
+
+
+def busy_message(me: int, formation: Formation, wait_s: float) -> str:
     return (
         f"UAV {me} started again while its formation plans (epoch {formation.epoch}): "
-        "its rounds are lost, it cannot rejoin; the others plan around it"
+        f"no majority took it back into a new epoch within {wait_s:g} s, it cannot "
+        "rejoin; the others plan around it"
     )
 
 
