@@ -162,10 +162,7 @@ def test_the_vehicle_link_never_imports_its_mock():
 
 MAX_MODULE_LINES = 400
 MAX_FUNCTION_LINES = 60
-SIZE_ALLOW_LIST = {
-    # TODO(split): the node's service is being split by its owner; off this list then.
-    "planner/runtime/node/service.py",
-}
+SIZE_ALLOW_LIST: set[str] = set()  # a file may stand here only with its reason
 
 
 def _project_files() -> list[Path]:

@@ -32,13 +32,13 @@ from planner.assemble import Epoch
 from planner.core import dsspa, validation
 from planner.core.message import StateMessage
 from planner.errors import PlannerError
-from planner.plan.document import plan_digest
 from planner.runtime.node.ahead import AheadMessages
 from planner.runtime.node.membership import Membership, Verdict
 from planner.runtime.node.mesh import LISTENED_KINDS, ScheduleLinks, publish_state
 from planner.runtime.node.options import NodeOptions
 from planner.runtime.node.proposals import ProposalSeals
-from planner.runtime.node.status import FINISHED_PHASES, NodeStatus
+from planner.runtime.node.roundreport import no_commit_message, note_status, record_round
+from planner.runtime.node.status import NodeStatus
 from planner.runtime.node.timing import pause
 from planner.runtime.rounds import RoundBook
 
@@ -246,7 +246,7 @@ class EpochRunner:
         """File received envelopes; return REPLAN/EXCLUDED on a membership change."""
         for k, env in enumerate(envs):
             if env.kind == "status":
-                _note_status(book, env.sender, env.body, epoch)
+                note_status(book, env.sender, env.body, epoch)
                 if self.on_status is not None:
                     self.on_status(env.sender, env.body)
             elif env.kind == "state":
@@ -355,56 +355,6 @@ class EpochRunner:
         return bool(found or gone)
 
     def _report(self, epoch: Epoch, state: dsspa.NodeState, t: int) -> None:
-        st = self.status
         self._plan_now = state.agreement.rejected
-        st.round = t
-        st.local_cost = state.local_cost
         self.last_x = (state.x, dsspa.node_target(state))
-        st.disagreement = state.disagreement
-        st.converged = state.converged
-        st.record_round()
-        st.rejected = self.rejections()
-        committed = state.agreement.committed
-        if committed is not None and not st.committed:
-            st.committed = True
-            st.commit_round = state.agreement.commit_round
-            st.timeouts_to_commit = st.timeouts
-            st.plan_digest = plan_digest(committed.plan)
-            st.x = [float(v) for v in committed.x()]
-            st.gdop_m = epoch.problem.gdop_m(committed.x())
-            log.info(
-                "UAV %d: committed plan %s at round %d (GDOP %.3f m)",
-                self.me,
-                st.plan_digest,
-                t,
-                st.gdop_m,
-            )
-        if t % 25 == 0:
-            log.debug(
-                "UAV %d: round %d cost %.6g dis %.3g",
-                self.me,
-                t,
-                state.local_cost,
-                state.disagreement,
-            )
-
-
-def no_commit_message(neighbours: Iterable[int], heard_at: dict[int, int], epoch: Epoch) -> str:
-    """Why an epoch ran out of rounds: the neighbours whose messages were not used in the
-    last window (``heard_at``: neighbour -> last round one of its messages was used) are
-    the ones the graph cut this node off from."""
-    window, last = epoch.schedule.window, epoch.max_rounds - 1
-    silent = sorted(j for j in neighbours if last - heard_at.get(j, -1) > window)
-    cut = f"; neighbours {silent} not heard in the last {window} rounds" if silent else ""
-    return f"no committed plan after {epoch.max_rounds} rounds{cut}"
-
-
-def _note_status(book: RoundBook, sender: int, body: dict[str, Any], epoch: Epoch) -> None:
-    """A neighbour's status of this epoch (its number and members) tells whether it
-    committed or left its rounds (a status of the plan before a re-plan does not)."""
-    if body.get("epoch") == epoch.number and body.get("members") == list(epoch.members):
-        book.note_status(
-            sender,
-            committed=bool(body.get("committed")),
-            finished=body.get("phase") in FINISHED_PHASES,
-        )
+        record_round(self.me, self.status, epoch, state, t, self.rejections())
