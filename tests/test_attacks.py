@@ -19,6 +19,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from inprocess import Formation
 
@@ -29,7 +30,7 @@ from links.mesh.keys import MissionKeys
 from links.mesh.wire import WIRE_VERSION, Envelope, frame, seal
 from planner.assemble import build_epoch
 from planner.core import agreement as ag
-from planner.core import validation
+from planner.core import pushsum, validation
 from planner.runtime.node import EXIT_OK
 from planner.runtime.node.proposals import ProposalSeals
 from planner.runtime.rounds import FUTURE_WINDOW
@@ -156,14 +157,18 @@ def test_an_outsider_republishing_doctored_states_changes_nothing(tmp_path, clea
 
 
 def _compromise(
-    f: Formation, change: Callable[[dict[str, Any]], dict[str, Any]], seed: bytes, roster: dict
+    f: Formation,
+    change: Callable[[dict[str, Any]], dict[str, Any]],
+    seed: bytes,
+    roster: dict,
+    who: int = COMPROMISED,
 ) -> None:
-    """Member COMPROMISED's node lies in every state it sends from now on (and signs the
+    """Member ``who``'s node lies in every state it sends from now on (and signs the
     proposals it makes up as its own, with its own key)."""
-    bus = f.nodes[COMPROMISED].bus
+    bus = f.nodes[who].bus
     assert bus is not None
     honest = bus.publish
-    seals = ProposalSeals(SCENARIO.name, COMPROMISED, seed, roster)
+    seals = ProposalSeals(SCENARIO.name, who, seed, roster)
 
     def lying(kind: str, round: int, body: Any, **kw: Any) -> Envelope:
         if kind == "state":
@@ -180,20 +185,21 @@ async def _member_lies_and_impersonates(
     change: Callable[[dict[str, Any]], dict[str, Any]],
     seeds: dict[int, bytes],
     roster: dict[int, bytes],
+    who: int = COMPROMISED,
 ) -> None:
-    """From round 2 on the compromised member lies as itself and, for three seconds,
-    signs doctored copies of the others' latest states with its own key."""
+    """From round 2 on the compromised member ``who`` lies as itself and, for three
+    seconds, signs doctored copies of the others' latest states with its own key."""
     await f.until(lambda f: all(f.status(i).round >= 2 for i in IDS))
-    _compromise(f, change, seeds[COMPROMISED], roster)
+    _compromise(f, change, seeds[who], roster, who)
     tap = Tap(f, key=KEY)
     keys = MissionKeys(SCENARIO.name)
-    signer = private_key(seeds[COMPROMISED])
+    signer = private_key(seeds[who])
     end = f.now + 3.0
     assert f.network is not None
     while f.now < end:
         tap.poll()
         for sender, env in tap.latest.items():
-            if sender == COMPROMISED:
+            if sender == who:
                 continue
             _, payload = seal(
                 mission=SCENARIO.name,
@@ -206,7 +212,7 @@ async def _member_lies_and_impersonates(
                 epoch=env.epoch,
                 identity=signer,
             )
-            f.network.inject(keys.key("state", sender), payload, sender=COMPROMISED)
+            f.network.inject(keys.key("state", sender), payload, sender=who)
         await asyncio.sleep(0.05)
     tap.bus.close()
 
@@ -227,7 +233,8 @@ def _worse_plan(clean: list[float]) -> tuple[int, ...]:
     ("attack", "counter"),
     [
         ("chosen_plan", "plan_signature"),
-        ("worse_plan", "plan_objective"),
+        ("own_chosen_plan", "plan_distance"),
+        ("worse_plan", "plan_distance"),  # every radius at its bound: far, and worse
         ("tiny_radii", "plan_constraints"),
         ("proposer", "plan_proposer"),
         ("expel", "unconfirmed_epoch"),
@@ -237,7 +244,11 @@ def test_one_compromised_member_with_the_key_changes_neither_plan_nor_members(
     tmp_path, clean, attack, counter
 ):
     """Its own proposals it signs as itself; a plan it says member 1 proposed it cannot
-    sign (``chosen_plan``: the rings rotated, as good as the plan by the objective)."""
+    sign (``chosen_plan``: the rings rotated, as good as the plan by the objective). The
+    rotated plan as its own proposal (``own_chosen_plan``), signed and flooded from round
+    2, is kept by nobody: it is far from every node's own iterate (before the distance
+    check the others held it for the hold window and committed it as soon as they had
+    converged, before the leader had proposed)."""
     first, me = min(IDS), COMPROMISED
 
     def best(proposer: int, plan: tuple[int, ...]) -> Callable[[dict], dict]:
@@ -245,6 +256,7 @@ def test_one_compromised_member_with_the_key_changes_neither_plan_nor_members(
 
     changes = {
         "chosen_plan": best(first, _chosen_plan(clean)),
+        "own_chosen_plan": best(me, _chosen_plan(clean)),
         "worse_plan": best(me, _worse_plan(clean)),
         "tiny_radii": best(me, _tiny_radii(clean)),
         "proposer": best(-1, ag.quantise(clean)),  # type: ignore[arg-type]
@@ -265,6 +277,42 @@ def test_one_compromised_member_with_the_key_changes_neither_plan_nor_members(
     others = [i for i in IDS if i != COMPROMISED]
     assert _total(form, "impersonated", others) > 0  # it could not sign as the others
     assert _total(form, counter, others) > 0
+
+
+def test_a_compromised_leader_cannot_make_the_others_commit_its_chosen_plan(tmp_path, clean):
+    """The leader (whose proposal is committed at once) is the compromised member and
+    floods the rotated plan as its own, signed, from round 2. Nobody keeps it
+    (``plan_distance``); after the round budget the smallest honest member proposes its
+    own copy and the others commit that by the hold rule: one plan, the same members, and
+    near the clean plan (within the tolerance of the distance check, not bit for bit: it
+    is member 2's copy, not member 1's)."""
+    leader = min(IDS)
+    seeds, roster = _identities()
+    per_node = {u: {"identity": seeds[u], "roster": roster} for u in IDS}
+    form = Formation(SCENARIO, tmp_path, per_node=per_node, **OPTIONS)
+    rotated = _chosen_plan(clean)
+
+    def lie(b: dict) -> dict:
+        return {**b, "best": {"proposer": leader, "plan": list(rotated)}}
+
+    honest = [i for i in IDS if i != leader]
+    form.run(
+        until=lambda f: f.all_phase("committed", ids=honest),
+        script=lambda f: _member_lies_and_impersonates(f, lie, seeds, roster, who=leader),
+    )
+    plans = {tuple(form.plan(uid)["x"]) for uid in honest}
+    assert len(plans) == 1
+    (x,) = plans
+    assert ag.quantise(x) != rotated  # type: ignore[arg-type]
+    assert pushsum.distance(np.array(x), np.array(clean)) < 1e-6
+    for uid in honest:
+        assert form.plan(uid)["members"] == list(IDS) and form.plan(uid)["epoch"] == 0, uid
+        assert form.exit_codes[uid] == EXIT_OK, uid
+    near = [j for j in honest if leader in build_epoch(SCENARIO).schedule.neighbours(j)]
+    assert near and all(form.status(j).rejected["plan_distance"] > 0 for j in near)
+    # a refused proposal is not relayed: the others never even see it
+    far = [j for j in honest if j not in near]
+    assert all(form.status(j).rejected.get("plan_distance", 0) == 0 for j in far)
 
 
 def _without_victim() -> list[float]:

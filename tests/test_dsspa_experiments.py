@@ -140,7 +140,8 @@ def test_simulation_is_deterministic():
     b = sm.run_scenario(sc, objective="crlb", link_loss=0.3, seed=3, record=False).result
     assert a.plan == b.plan and a.rounds == b.rounds
     c = sm.run_scenario(sc, objective="crlb", link_loss=0.3, seed=4, record=False).result
-    assert c.rounds != a.rounds or c.plan != a.plan
+    # the seed picks the lost links (the plan itself is exact, and may well be the same)
+    assert (c.rounds, c.plan, c.messages) != (a.rounds, a.plan, a.messages)
 
 
 def test_schedule_of_the_run_is_the_scenario_graph():

@@ -11,14 +11,16 @@ Protocol (runs inside every DSSPA round, carried by the ``best`` field of each m
 2. Every node keeps as ``best`` the proposal of the smallest proposer id it has seen (its
    own or any message's ``best``) and forwards it in every message (flooding) — among
    the proposals that pass its own checks (:mod:`planner.core.validation`: a member
-   proposed it, it is inside the constraint set, separated, and not clearly worse than
-   the node's own iterate). ``best`` is checked again every round until the commit, and
-   a proposal that fails is dropped and counted (``rejected``): a plan claimed to be the
-   leader's is committed at once only if it passes.
-3. A node commits ``best`` at once if it is the leader's; any other proposal once it has
-   stayed unchanged for ``hold`` rounds and the node has converged itself (or, if it has
-   not, after 3·``hold`` rounds). A node that has heard nobody for more than ``hold``
-   rounds commits nothing: it is cut off.
+   proposed it, it is inside the constraint set, separated, near the node's own iterate
+   and not clearly worse than it). ``best`` is checked again every round until the
+   commit, and a proposal that fails is dropped and counted (``rejected``).
+3. A node that has converged itself commits ``best`` at once if it is the leader's, any
+   other proposal once it has stayed unchanged for ``hold`` rounds; a node that has not
+   converged commits ``best`` after 3·``hold`` rounds unchanged. So a proposal is
+   committed only after it passed the checks against the node's own converged iterate
+   (the distance check is tight only then), or after 3·``hold`` rounds of passing the
+   looser one of a node still moving: the leader's claim alone is not enough. A node
+   that has heard nobody for more than ``hold`` rounds commits nothing: it is cut off.
 
 Why every node commits the same plan. The leader proposes, if at all, by round B and
 nobody else before B + 1; its proposal reaches every node within D·h rounds (D the
@@ -26,10 +28,11 @@ diameter, h the rounds within which every link delivers once:
 :func:`planner.core.graphs.commit_hold`). A later proposal p can make a node commit only
 after hold = 2·D·h rounds, at round ≥ B + 1 + 2·D·h, when that node already holds the
 leader's, whose id is the smallest of all: it commits the leader's, as everybody who
-committed at once. Without a leader's proposal (it failed, or its plan was not separated)
-every competing proposal exists within D·h rounds of the first and has reached everyone
-D·h rounds later, so the hold rule alone gives one plan. A committed node that later sees a
-different ``best`` records a conflict (never expected; tests assert it stays false).
+committed it (at once, or once converged). Without a leader's proposal (it failed, or its
+plan was not separated) every competing proposal exists within D·h rounds of the first
+and has reached everyone D·h rounds later, so the hold rule alone gives one plan. A
+committed node that later sees a different ``best`` records a conflict (never expected;
+tests assert it stays false).
 
 The committed plan is the dequantised integers, so it is identical on every node.
 """
@@ -177,7 +180,7 @@ def update(
         converged: whether this node has converged; a node that has not waits up to
             ``3·hold`` rounds (so that its own estimate is close to the plan it commits),
             then commits anyway.
-        leader: the proposer whose proposal is committed at once (None: none is).
+        leader: the proposer whose proposal a converged node commits at once (None: none is).
         isolated: the node has heard nobody for more than ``hold`` rounds; it commits
             nothing then (cut off, it cannot know what the others committed).
         check: returns why a proposal of another node must not be kept (None: keep it);
@@ -196,7 +199,7 @@ def update(
         committed is None
         and best is not None
         and not isolated
-        and (best.proposer == leader or (waited >= hold and converged) or waited >= 3 * hold)
+        and (((best.proposer == leader or waited >= hold) and converged) or waited >= 3 * hold)
     ):
         committed, commit_round = best, round
     if committed is not None and best != committed:

@@ -209,7 +209,8 @@ def advance(
     gain = predicted_gain(g_hat, s.z / s.y, ratio, problem.n_uavs * terms.cost[0])
     num, den = _running_average(s, ratio, round)
     stable, converged = _settle(s, (step_len, fused.disagreement, gain), round, config)
-    agreement = _agree(fused, x, round, converged, problem=problem, config=config)
+    spread = validation.spread(step_len, fused.disagreement, stable >= config.patience)
+    agreement = _agree(fused, x, round, converged, spread, problem=problem, config=config)
     mass, sent, out = _split(s, (z, s.y, fisher, grad), round, config)
     new = replace(
         s,
@@ -303,11 +304,14 @@ def _agree(
     x: np.ndarray,
     round: int,
     converged: bool,
+    spread: float,
     *,
     problem: Problem,
     config: DsspaConfig,
 ) -> ag.AgreementState:
-    """The agreement's round: propose (if converged, its turn, nothing heard), then update."""
+    """The agreement's round: propose (if converged, its turn, nothing heard), then update
+    (the checks of :mod:`planner.core.validation`, the distance within ``spread``'s
+    :func:`~planner.core.validation.near_tolerance`)."""
     s = fused.state
     own = None
     turn = ag.may_propose(s.id, round, leader=config.leader, budget=config.budget_rounds)
@@ -319,6 +323,13 @@ def _agree(
         ):
             own = ag.Proposal(s.id, plan)
     heard = round if fused.heard else s.heard_round
+    near = validation.near_tolerance(
+        problem,
+        tolerance=config.tolerance,
+        hold=config.hold_rounds,
+        trust=config.trust,
+        spread=spread,
+    )
     return ag.update(
         s.agreement,
         list(fused.proposals),
@@ -328,7 +339,7 @@ def _agree(
         converged=converged,
         leader=config.leader,
         isolated=round - heard > config.hold_rounds,
-        check=lambda p: validation.check(problem, p, x, config.min_separation_m, converged),
+        check=lambda p: validation.check(problem, p, x, config.min_separation_m, converged, near),
     )
 
 

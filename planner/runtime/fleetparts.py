@@ -283,7 +283,7 @@ class agreement_round:  # noqa: N801 - a namespace of two functions
         hold = cfg.hold_rounds
         leader = -2 if cfg.leader is None else cfg.leader
         now = (st.committed[a] < 0) & (new >= 0) & (t - fleet.heard_round[a] <= hold)
-        now &= (new == leader) | ((waited >= hold) & conv) | (waited >= 3 * hold)
+        now &= (((new == leader) | (waited >= hold)) & conv) | (waited >= 3 * hold)
         st.committed[a] = np.where(now, new, st.committed[a])
         st.commit_round[a] = np.where(now, t, st.commit_round[a])
         st.conflict[a] |= (st.committed[a] >= 0) & (new != st.committed[a])
