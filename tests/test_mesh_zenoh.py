@@ -393,3 +393,26 @@ def test_an_oversized_put_is_counted_without_being_read(pair) -> None:
     assert zenoh_config().get_json("transport/link/rx/max_message_size") == str(
         4 * MAX_MESSAGE_BYTES
     )
+
+
+def test_a_same_host_peer_cannot_hand_over_shared_memory_past_the_reassembly_cap(pair) -> None:
+    """A sender that keeps Zenoh's shared memory on (an outsider on the same host): a
+    1 MiB put would travel as a shared-memory segment the receiver maps (+22 MB of RSS
+    per node under the flood, past ``max_message_size``). The receiver's config turns
+    shared memory off, so the put goes over TCP and Zenoh drops it at its reassembly cap
+    before any of it reaches the process; one just over the wire's cap is still counted."""
+    from links.mesh.wire import MAX_MESSAGE_BYTES
+
+    _, b, endpoint = pair
+    assert get(zenoh_config(), "transport/shared_memory/enabled") is False
+    conf = zenoh_config(connect=[endpoint])
+    conf.insert_json5("transport/shared_memory/enabled", "true")
+    with zenoh.open(conf) as outsider:
+        key = "parallax/zt/state/1"
+        for size in (1 << 20, 2 * MAX_MESSAGE_BYTES):  # in this order, on one link
+            outsider.put(key, b"PX" + bytes(size), congestion_control=zenoh.CongestionControl.BLOCK)
+        for _ in range(50):  # the 128 KiB put arrives (a bounded wait, not a settling)
+            if b.rejections()["oversized"]:
+                break
+            b.receive(0.1)
+    assert b.rejections()["oversized"] == 1  # the 128 KiB one; the 1 MiB, sent first, never

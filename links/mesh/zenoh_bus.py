@@ -101,6 +101,10 @@ def zenoh_config(
         "mode": json.dumps("peer"),
         # Zenoh itself refuses to reassemble anything much larger than a message may be
         "transport/link/rx/max_message_size": json.dumps(ZENOH_MAX_MESSAGE_BYTES),
+        # no shared memory: a peer on the same host would otherwise hand over its large
+        # payloads as shared-memory segments that this process maps (the flood's +22 MB
+        # of RSS), past the reassembly cap above
+        "transport/shared_memory/enabled": "false",
         "scouting/multicast/enabled": "false",
         "listen/endpoints": json.dumps(listen_eps),
         "connect/endpoints": json.dumps(connect_eps),
