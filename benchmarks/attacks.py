@@ -5,11 +5,11 @@
 Each run starts one node process per UAV on loopback Zenoh with a fresh mission key
 (as ``parallax swarm`` does), paced at ``--round-period`` so that an attack lands
 mid-run; an outsider without the key (``tests/attacker.py``) acts once every node is at
-round 3. Runs: ``clean``; ``flood`` (1 MiB messages on every member's state key, 20 a
-second for ``--flood-s`` seconds); ``deep`` (2000 messages of JSON nested 500 deep, as
-the old envelope and as unsigned frames); ``token`` (UAV ``--victim`` killed with
-SIGKILL and its liveliness token declared by the outsider at once; ``kill``, the same
-without the token, is what to compare it with). Printed per run:
+round 3. Runs: ``clean``; ``flood`` (1 MiB messages, or ``--flood-bytes``, on every
+member's state key, 20 a second for ``--flood-s`` seconds); ``deep`` (2000 messages of
+JSON nested 500 deep, as the old envelope and as unsigned frames); ``token`` (UAV
+``--victim`` killed with SIGKILL and its liveliness token declared by the outsider at
+once; ``kill``, the same without the token, is what to compare it with). Printed per run:
 commit time (the slowest node's join → commit), whether every plan is the clean run's
 bit for bit (``token``: the survivors agree on a plan without the victim), the largest
 RSS growth of a node from round 3 to 2 s after the last commit, and the rejects counted.
@@ -55,7 +55,7 @@ def one_run(kind: str, args: argparse.Namespace, workdir: Path) -> dict:
         bad = Outsider(form.scenario.name, ids, [f"tcp/127.0.0.1:{p}" for p in form.ports.values()])
         try:
             if kind == "flood":
-                bad.flood_oversized(args.flood_s)
+                bad.flood_oversized(args.flood_s, size=args.flood_bytes)
             elif kind == "deep":
                 bad.deep(2000)
             elif kind in ("kill", "token"):
@@ -96,6 +96,7 @@ def main() -> int:
     p.add_argument("--scenario", default="altitude-exp2")
     p.add_argument("--round-period", type=float, default=0.5)
     p.add_argument("--flood-s", type=float, default=10.0)
+    p.add_argument("--flood-bytes", type=int, default=1 << 20)
     p.add_argument("--victim", type=int, default=6)
     p.add_argument("--runs", nargs="+", default=["clean", "flood", "deep", "kill", "token"])
     args = p.parse_args()
@@ -106,7 +107,10 @@ def main() -> int:
             r = results[-1]
             print(f"{kind}: done in commit {r['commit_s']:.1f} s", file=sys.stderr, flush=True)
     clean = next((r for r in results if r["run"] == "clean"), None)
-    print(f"{args.scenario}, round period {args.round_period} s")
+    print(
+        f"{args.scenario}, round period {args.round_period} s,"
+        f" flood {args.flood_bytes} B x 20/s for {args.flood_s} s"
+    )
     print(
         "| run | commit (s) | × clean | plan | RSS at round 3 (MB) | RSS growth, worst node (MB)"
         " | outsider's messages | rejects counted (all nodes) |"

@@ -38,9 +38,10 @@ class Outsider:
                 self.session.put(self.keys.key(kind, uid), payload)
                 self.sent += 1
 
-    def flood_oversized(self, seconds: float, per_second: float = 20.0) -> None:
-        """1 MiB messages on every member's state key, ``per_second`` rounds of them."""
-        junk = b"PX" + bytes(MIB)
+    def flood_oversized(self, seconds: float, per_second: float = 20.0, size: int = MIB) -> None:
+        """``size``-byte messages (1 MiB) on every member's state key, ``per_second``
+        rounds of them."""
+        junk = b"PX" + bytes(size)
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             self._put_all(junk)

@@ -1,7 +1,9 @@
 """Attacks over the real transport: ``parallax node`` processes on loopback Zenoh with a
 mission key, and an outsider peer without it (``attacker.py``). What depends on the
-transport is shown here: 1 MiB messages and deep JSON dropped before any parsing, a
-liveliness token that does not keep a killed member in. The figures (RSS, commit time
+transport is shown here: 1 MiB messages dropped inside Zenoh (at its reassembly cap,
+shared memory being off: never handed to the process), messages just over the wire's cap
+and deep JSON dropped before any parsing, a liveliness token that does not keep a killed
+member in. The figures (RSS, commit time
 against the clean run): ``benchmarks/attacks.py``."""
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ import sys
 import pytest
 from attacker import Outsider
 from nodeharness import SCENARIOS, NodeFormation
+
+from links.mesh.wire import MAX_MESSAGE_BYTES
 
 pytestmark = pytest.mark.slow
 
@@ -48,7 +52,8 @@ def test_floods_of_huge_and_deep_messages_change_nothing(tmp_path):
         assert _started(form), form.logs()
         bad = _outsider(form)
         try:
-            bad.flood_oversized(2.0)
+            bad.flood_oversized(1.0)  # 1 MiB: Zenoh drops it, nothing to count
+            bad.flood_oversized(1.0, size=2 * MAX_MESSAGE_BYTES)  # counted as oversized
             bad.deep(300)
             bad.wrong_version(50)
         finally:
