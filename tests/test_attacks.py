@@ -9,7 +9,8 @@ without it), and that the counters name what was refused. Two attackers:
 - an *outsider* without the key: it hears everything (nothing is encrypted) and sends
   anything, e.g. each member's latest state with a chosen plan;
 - one *compromised member* holding the mission key and its own identity: it signs as
-  itself and tries to sign as the others.
+  itself and tries to sign as the others (``test_attacks_member.py``, which shares this
+  module's set-up).
 """
 
 from __future__ import annotations
@@ -24,14 +25,12 @@ from inprocess import Formation
 
 from links.mesh.body import encode_body
 from links.mesh.bus import MeshConfig
-from links.mesh.identity import make_identities, private_key
+from links.mesh.identity import make_identities
 from links.mesh.keys import MissionKeys
-from links.mesh.wire import WIRE_VERSION, Envelope, frame, seal
+from links.mesh.wire import WIRE_VERSION, Envelope, frame
 from planner.assemble import build_epoch
 from planner.core import agreement as ag
-from planner.core import validation
 from planner.runtime.node import EXIT_OK
-from planner.runtime.node.proposals import ProposalSeals
 from planner.runtime.rounds import FUTURE_WINDOW
 from planner.runtime.simulate import run_scenario, simulate
 from planner.scenario import load_scenario
@@ -153,118 +152,6 @@ def test_an_outsider_republishing_doctored_states_changes_nothing(tmp_path, clea
     _assert_clean_outcome(form, clean)
     assert _total(form, "forged") > 0
     assert _total(form, "plan_proposer") == _total(form, "unconfirmed_epoch") == 0
-
-
-def _compromise(
-    f: Formation, change: Callable[[dict[str, Any]], dict[str, Any]], seed: bytes, roster: dict
-) -> None:
-    """Member COMPROMISED's node lies in every state it sends from now on (and signs the
-    proposals it makes up as its own, with its own key)."""
-    bus = f.nodes[COMPROMISED].bus
-    assert bus is not None
-    honest = bus.publish
-    seals = ProposalSeals(SCENARIO.name, COMPROMISED, seed, roster)
-
-    def lying(kind: str, round: int, body: Any, **kw: Any) -> Envelope:
-        if kind == "state":
-            body = seals.seal(change(dict(body)), tuple(body["epoch"]))
-        elif kind == "beat" and "members" in change({}):
-            body = {**body, "members": change({})["members"]}
-        return honest(kind, round, body, **kw)
-
-    bus.publish = lying  # type: ignore[method-assign]
-
-
-async def _member_lies_and_impersonates(
-    f: Formation,
-    change: Callable[[dict[str, Any]], dict[str, Any]],
-    seeds: dict[int, bytes],
-    roster: dict[int, bytes],
-) -> None:
-    """From round 2 on the compromised member lies as itself and, for three seconds,
-    signs doctored copies of the others' latest states with its own key."""
-    await f.until(lambda f: all(f.status(i).round >= 2 for i in IDS))
-    _compromise(f, change, seeds[COMPROMISED], roster)
-    tap = Tap(f, key=KEY)
-    keys = MissionKeys(SCENARIO.name)
-    signer = private_key(seeds[COMPROMISED])
-    end = f.now + 3.0
-    assert f.network is not None
-    while f.now < end:
-        tap.poll()
-        for sender, env in tap.latest.items():
-            if sender == COMPROMISED:
-                continue
-            _, payload = seal(
-                mission=SCENARIO.name,
-                sender=sender,
-                kind="state",
-                round=env.round,
-                seq=env.seq + 1,
-                body=change(dict(env.body)),
-                key=KEY,
-                epoch=env.epoch,
-                identity=signer,
-            )
-            f.network.inject(keys.key("state", sender), payload, sender=COMPROMISED)
-        await asyncio.sleep(0.05)
-    tap.bus.close()
-
-
-def _worse_plan(clean: list[float]) -> tuple[int, ...]:
-    """Every radius at its upper bound: feasible, separated, 37 % worse than the plan."""
-    epoch = build_epoch(SCENARIO)
-    x = list(clean)
-    x[0::2] = [float(r) for r in epoch.problem.constraints.rho_hi]
-    worse = epoch.problem.global_cost(x) / epoch.problem.global_cost(clean)  # type: ignore
-    assert worse > 1.3  # the attack's plan really is clearly worse (and nothing else)
-    plan = ag.quantise(x)  # type: ignore[arg-type]
-    assert validation.static_check(epoch.problem, ag.Proposal(1, plan), 100.0) is None
-    return plan
-
-
-@pytest.mark.parametrize(
-    ("attack", "counter"),
-    [
-        ("chosen_plan", "plan_signature"),
-        ("worse_plan", "plan_objective"),
-        ("tiny_radii", "plan_constraints"),
-        ("proposer", "plan_proposer"),
-        ("expel", "unconfirmed_epoch"),
-    ],
-)
-def test_one_compromised_member_with_the_key_changes_neither_plan_nor_members(
-    tmp_path, clean, attack, counter
-):
-    """Its own proposals it signs as itself; a plan it says member 1 proposed it cannot
-    sign (``chosen_plan``: the rings rotated, as good as the plan by the objective)."""
-    first, me = min(IDS), COMPROMISED
-
-    def best(proposer: int, plan: tuple[int, ...]) -> Callable[[dict], dict]:
-        return lambda b: {**b, "best": {"proposer": proposer, "plan": list(plan)}}
-
-    changes = {
-        "chosen_plan": best(first, _chosen_plan(clean)),
-        "worse_plan": best(me, _worse_plan(clean)),
-        "tiny_radii": best(me, _tiny_radii(clean)),
-        "proposer": best(-1, ag.quantise(clean)),  # type: ignore[arg-type]
-        "expel": lambda b: (
-            {**b, "epoch": [i for i in IDS if i != VICTIM]}
-            if b
-            else {"members": [i for i in IDS if i != VICTIM]}
-        ),
-    }
-    seeds, roster = _identities()
-    per_node = {u: {"identity": seeds[u], "roster": roster} for u in IDS}
-    form = Formation(SCENARIO, tmp_path, per_node=per_node, **OPTIONS)
-    form.run(
-        until=lambda f: f.all_phase("committed"),
-        script=lambda f: _member_lies_and_impersonates(f, changes[attack], seeds, roster),
-    )
-    _assert_clean_outcome(form, clean)
-    others = [i for i in IDS if i != COMPROMISED]
-    assert _total(form, "impersonated", others) > 0  # it could not sign as the others
-    assert _total(form, counter, others) > 0
 
 
 def _without_victim() -> list[float]:
