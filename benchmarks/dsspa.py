@@ -15,7 +15,8 @@ Sections (each a table; see docs/benchmarks.md for what was measured and how to 
   objectives: wall time to build the epoch (start, model, step, graph) and to simulate
   until every node committed, rounds, the arrays' time per node and round, the onboard
   per-node step (what one UAV computes per round, timed on a sample of nodes) and the
-  JSON size of their state messages.
+  size of their state messages (the DSSPA message, the mesh body, the body on the wire,
+  the body's member runs).
 - ``compare``: DSSPA, PSO and MA against the reference at ``--compare-sizes`` UAVs
   (``crlb``), with fair counts: every PSO/MA objective evaluation, and for DSSPA what
   every vehicle computes before round 0 (scan, polish, model: ``config.start_evaluations``)
@@ -37,6 +38,7 @@ import argparse
 import cProfile
 import dataclasses
 import io
+import json
 import math
 import pstats
 import sys
@@ -51,6 +53,7 @@ from lostmembers import all_cases, run_case
 from randomlayers import random_scenario
 from synthetic import SCENARIOS, scenario_for
 
+from links.mesh.body import encode_body
 from planner import assemble
 from planner.core import dsspa
 from planner.core.baselines.mayfly import solve_mayfly
@@ -146,11 +149,14 @@ def section_noise() -> None:
 # --- scale --------------------------------------------------------------------------------
 
 
-def _onboard_sample(epoch: assemble.Epoch, sample: int = 40) -> tuple[float, list[int], list[int]]:
-    """(median µs of one node's step, JSON bytes of its DSSPA message, of its whole mesh
-    ``state`` body) on a sample of nodes after three rounds of the arrays (their
-    neighbours' messages taken from the arrays). The mesh body adds the epoch's member
-    list (:class:`planner.core.message.StateMessage`), N ids."""
+def _onboard_sample(epoch: assemble.Epoch, sample: int = 40) -> tuple[float, dict[str, list[int]]]:
+    """(median µs of one node's step, sizes in bytes) on a sample of nodes after three
+    rounds of the arrays (their neighbours' messages taken from the arrays). Sizes:
+    ``dsspa`` the JSON of its DSSPA message; ``body`` the JSON of its whole mesh ``state``
+    body (:class:`planner.core.message.StateMessage`: the message, the epoch's member runs
+    and ``final``), what the node counts as ``bytes_sent``; ``wire`` that body as the mesh
+    encodes it (skeleton and float64 block, :func:`links.mesh.body.encode_body`);
+    ``epoch`` the JSON of the member runs alone."""
     p, cfg, sch = epoch.problem, epoch.config, epoch.schedule
     fleet = Fleet(p, sch, cfg)
     alive = np.ones(len(sch.nodes), bool)
@@ -159,7 +165,8 @@ def _onboard_sample(epoch: assemble.Epoch, sample: int = 40) -> tuple[float, lis
     states = fleet.states()
     col = {i: k for k, i in enumerate(sch.nodes)}
     picks = np.linspace(0, len(sch.nodes) - 1, min(sample, len(sch.nodes))).astype(int)
-    times, sizes, bodies = [], [], []
+    times: list[float] = []
+    sizes: dict[str, list[int]] = {"dsspa": [], "body": [], "wire": [], "epoch": []}
     for k in picks:
         i = sch.nodes[k]
         inbox = [fleet.message(col[j]) for j in sch.neighbours(i)]
@@ -167,12 +174,19 @@ def _onboard_sample(epoch: assemble.Epoch, sample: int = 40) -> tuple[float, lis
         t0 = time.perf_counter()
         dsspa.step(state, inbox, 3, problem=p, config=cfg)
         times.append(time.perf_counter() - t0)
-        sizes.append(body_size(fleet.message(int(k)).to_body()))
-        bodies.append(body_size(StateMessage(fleet.message(int(k)), epoch.members).to_body()))
-    return 1e6 * float(np.median(times)), sizes, bodies
+        body = StateMessage(fleet.message(int(k)), epoch.members).to_body()
+        sizes["dsspa"].append(body_size(fleet.message(int(k)).to_body()))
+        sizes["body"].append(body_size(body))
+        sizes["wire"].append(len(encode_body(body)))
+        sizes["epoch"].append(len(json.dumps(body["epoch"], separators=(",", ":"))))
+    return 1e6 * float(np.median(times)), sizes
 
 
-def section_scale(sizes: list[int]) -> None:
+def _mean_max(values: list[int]) -> str:
+    return f"{np.mean(values):.0f} ({max(values)})"
+
+
+def section_scale(ns: list[int]) -> None:
     print("\n## In process, no loss: build, rounds, wall, per-node work, message size\n")
     _table(
         [
@@ -187,10 +201,12 @@ def section_scale(sizes: list[int]) -> None:
             "onboard step (µs)",
             "DSSPA message bytes mean (max)",
             "mesh state body bytes mean (max)",
+            "on the wire mean (max)",
+            "epoch field bytes",
             "GDOP (m)",
         ]
     )
-    for n in sizes:
+    for n in ns:
         sc = scenario_for(n)
         for objective in ("paper", "crlb"):
             t0 = time.perf_counter()
@@ -204,7 +220,7 @@ def section_scale(sizes: list[int]) -> None:
                 record=False,
             )
             t2 = time.perf_counter()
-            step_us, sizes, bodies = _onboard_sample(epoch)
+            step_us, sizes = _onboard_sample(epoch)
             x = res.x if res.x is not None else res.states[res.alive[0]].x
             per = 1e6 * (t2 - t1) / (res.rounds * n)
             status = "committed" if res.converged else res.message
@@ -219,8 +235,10 @@ def section_scale(sizes: list[int]) -> None:
                     f"{t2 - t0:.2f}",
                     f"{per:.1f}",
                     f"{step_us:.0f}",
-                    f"{np.mean(sizes):.0f} ({max(sizes)})",
-                    f"{np.mean(bodies):.0f} ({max(bodies)})",
+                    _mean_max(sizes["dsspa"]),
+                    _mean_max(sizes["body"]),
+                    _mean_max(sizes["wire"]),
+                    max(sizes["epoch"]),
                     f"{epoch.problem.gdop_m(x):.3f}",
                 ]
             )

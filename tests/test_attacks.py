@@ -30,6 +30,7 @@ from links.mesh.wire import WIRE_VERSION, Envelope, frame, seal
 from planner.assemble import build_epoch
 from planner.core import agreement as ag
 from planner.core import validation
+from planner.core.message import decode_members, encode_members
 from planner.runtime.node import EXIT_OK
 from planner.runtime.node.proposals import ProposalSeals
 from planner.runtime.rounds import FUTURE_WINDOW
@@ -167,7 +168,7 @@ def _compromise(
 
     def lying(kind: str, round: int, body: Any, **kw: Any) -> Envelope:
         if kind == "state":
-            body = seals.seal(change(dict(body)), tuple(body["epoch"]))
+            body = seals.seal(change(dict(body)), decode_members(body["epoch"]))
         elif kind == "beat" and "members" in change({}):
             body = {**body, "members": change({})["members"]}
         return honest(kind, round, body, **kw)
@@ -249,7 +250,7 @@ def test_one_compromised_member_with_the_key_changes_neither_plan_nor_members(
         "tiny_radii": best(me, _tiny_radii(clean)),
         "proposer": best(-1, ag.quantise(clean)),  # type: ignore[arg-type]
         "expel": lambda b: (
-            {**b, "epoch": [i for i in IDS if i != VICTIM]}
+            {**b, "epoch": encode_members(i for i in IDS if i != VICTIM)}
             if b
             else {"members": [i for i in IDS if i != VICTIM]}
         ),

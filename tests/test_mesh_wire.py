@@ -125,7 +125,7 @@ def test_a_length_that_does_not_add_up_is_garbage() -> None:
     assert rejected(bytes(unsigned_but_flagged)) is Reason.GARBAGE
 
 
-@pytest.mark.parametrize("version", [0, 1, 3, 255])
+@pytest.mark.parametrize("version", [0, 1, 2, 4, 255])  # 2: the member list before runs
 def test_wrong_version(version: int) -> None:
     assert rejected(raw(version=version)) is Reason.WRONG_VERSION
 

@@ -180,8 +180,8 @@ def _bad_envelopes(scenario: Scenario, uid: int) -> list[tuple[str, str, bytes]]
     ]
 
 
-def _member_bodies(scenario: Scenario, uid: int) -> tuple[dict, dict]:
-    """A malformed state body and a well-formed one of a foreign epoch, from ``uid``."""
+def _member_bodies(scenario: Scenario, uid: int) -> tuple[list[dict], dict]:
+    """Malformed state bodies and a well-formed one of a foreign epoch, from ``uid``."""
     epoch = build_epoch(scenario)
     _, msg = dsspa.step(
         dsspa.init_state(epoch.problem, uid, config=epoch.config),
@@ -191,8 +191,12 @@ def _member_bodies(scenario: Scenario, uid: int) -> tuple[dict, dict]:
         config=epoch.config,
     )
     good = StateMessage(msg, epoch.members).to_body()
-    malformed = {**good, "shares": "not an object"}
-    stale = StateMessage(msg, (*epoch.members, max(epoch.members) + 1)).to_body()
+    malformed = [
+        {**good, "shares": "not an object"},
+        {**good, "epoch": [[0, (1 << 32) - 1]]},  # four billion members from a few bytes
+        StateMessage(msg, (*epoch.members, max(epoch.members) + 1)).to_body(),  # > formation
+    ]
+    stale = StateMessage(msg, (*epoch.members[:-1], max(epoch.members) + 1)).to_body()
     return malformed, stale
 
 
@@ -221,8 +225,8 @@ def test_garbage_forged_replayed_and_foreign_messages_are_counted_and_ignored(tm
                     malformed, stale = _member_bodies(scenario, uid)
                     bus = f.nodes[uid].bus
                     assert bus is not None
-                    bus.publish("state", f.status(uid).round, malformed)
-                    bus.publish("state", f.status(uid).round, stale)
+                    for body in (*malformed, stale):
+                        bus.publish("state", f.status(uid).round, body)
                 for (uid, kind), env in captured.items():  # genuine and signed, sent again
                     f.network.inject(MissionKeys(scenario.name).key(kind, uid), env.raw)
                 await asyncio.sleep(0.05)
@@ -239,7 +243,7 @@ def test_garbage_forged_replayed_and_foreign_messages_are_counted_and_ignored(tm
         for reason in ENVELOPE_REASONS:  # only the neighbours' keys are listened to
             assert rej[reason] == volleys * heard * per_key[reason], (uid, reason, rej)
         assert rej["replayed"] == volleys * heard * 2, (uid, rej)  # a state and a status
-        assert rej["malformed_body"] == volleys * heard, (uid, rej)
+        assert rej["malformed_body"] == volleys * heard * 3, (uid, rej)
         assert rej["stale_epoch"] == volleys * heard, (uid, rej)
     expected = run_scenario(scenario, seed=3, record=False).result
     assert expected.x is not None

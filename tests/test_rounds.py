@@ -9,10 +9,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from links.mesh import body as wire_body
 from planner import assemble
 from planner.core import agreement as ag
 from planner.core import dsspa
-from planner.core.message import STATE_KEYS, Message, Share, StateMessage
+from planner.core.message import (
+    MAX_MEMBERS,
+    STATE_KEYS,
+    Message,
+    Share,
+    StateMessage,
+    decode_members,
+    encode_members,
+)
 from planner.runtime.node.membership import Membership, Verdict
 from planner.runtime.rounds import RoundBook, body_size
 from planner.scenario import load_scenario
@@ -103,7 +112,8 @@ def test_the_state_body_round_trips_and_is_validated():
         {k: v for k, v in body.items() if k != "final"},
         {**body, "final": 1},
         {**body, "epoch": []},
-        {**body, "epoch": [1, True]},
+        {**body, "epoch": [1, 2, 3]},  # the list form of before wire version 3
+        {**body, "epoch": [[1, True]]},
         {**body, "x": [1.0, 2.0, 3.0]},  # vectors of different lengths
         {**body, "shares": {"2": {"z": [1.0], "y": 0.5}}},
     ):
@@ -119,7 +129,54 @@ def test_the_simulation_counts_the_bytes_a_node_sends():
     state = dsspa.init_state(epoch.problem, 1, config=epoch.config)
     _, msg = dsspa.step(state, [], 0, problem=epoch.problem, config=epoch.config)
     body = StateMessage(msg, epoch.members).to_body()
-    assert body_size(body) > body_size(msg.to_body()) + len('"epoch":[1,2,3,4,5,6]')
+    assert body["epoch"] == [[1, 6]]
+    assert body_size(body) == body_size(msg.to_body()) + len(',"epoch":[[1,6]],"final":false')
+
+
+def test_member_runs_round_trip_and_stay_short():
+    for members in [(0,), (1, 2, 3), (1, 3, 5), (2, 3, 7, 8, 9, 12), tuple(range(1, 10_001))]:
+        runs = encode_members(members)
+        assert decode_members(runs) == members
+        assert all(lo <= hi for lo, hi in runs)
+    everyone = range(1, 10_001)
+    assert len(encode_members(everyone)) == 1
+    lost = {17, 500, 501, 9000}  # k lost in the middle: at most k + 1 runs, whatever N
+    assert len(encode_members(i for i in everyone if i not in lost)) == 4
+    for bad in [(), (2, 1), (1, 1), (-1, 2), (1, True), (1, 1 << 32)]:
+        with pytest.raises(ValueError):
+            encode_members(bad)
+
+
+@pytest.mark.parametrize(
+    "runs",
+    [
+        [],
+        [[1]],
+        [[1, 2, 3]],
+        [[3, 1]],  # reversed
+        [[5, 9], [1, 2]],  # unsorted
+        [[1, 5], [4, 9]],  # overlapping
+        [[1, 5], [6, 9]],  # adjacent: not the one encoding of 1..9
+        [[-1, 4]],
+        [[0, 1 << 32]],  # past the 32-bit id
+        [[1, 2.0]],
+        [[1, False]],
+        [1, 2],
+        "1-9",
+        [[0, (1 << 32) - 1]],  # four billion ids from a short body
+        [[i, i] for i in range(0, 2 * 101, 2)],  # more runs than members allowed
+    ],
+)
+def test_member_runs_are_read_strictly_and_never_expand_past_the_cap(runs):
+    with pytest.raises(ValueError):
+        decode_members(runs, max_members=100)
+
+
+def test_the_default_member_cap_is_the_wire_s_cap_on_a_body():
+    assert MAX_MEMBERS == wire_body.MAX_NODES
+    decode_members([[1, MAX_MEMBERS]])
+    with pytest.raises(ValueError):
+        decode_members([[1, MAX_MEMBERS + 1]])
 
 
 def test_membership_verdicts():

@@ -6,7 +6,7 @@ Every message is ``header | body | tag``:
 field          bytes  meaning
 =============  =====  ==============================================================
 magic          2      ``b"PX"``
-version        1      :data:`WIRE_VERSION` (2)
+version        1      :data:`WIRE_VERSION` (3)
 kind           1      1 ``state``, 2 ``status``, 3 ``info``, 4 ``beat``
 flags          1      bit 0: a tag follows; bit 1: a signature follows the body
 (reserved)     1      0
@@ -51,7 +51,8 @@ from links.mesh.body import decode_body, encode_body
 from links.mesh.errors import Reason, WireError
 from links.mesh.keys import MissionKeys, validate_mission
 
-WIRE_VERSION = 2
+WIRE_VERSION = 3
+"""3 since the `state` body names its epoch's members as runs of ids (2: as a list)."""
 MAGIC = b"PX"
 MAX_MESSAGE_BYTES = 64 * 1024
 """Default cap of a message: the state message of the 19-UAV scenarios is a few kB."""

@@ -13,14 +13,21 @@ Body (compact JSON, every number finite)::
                                "g": [n floats]}, ...},
      "heard": [ids], "converged": bool,
      "best": null | {"proposer": id, "plan": [n ints]}, "committed": bool,
-     "epoch": [member ids], "final": bool}
+     "epoch": [[first, last], ...], "final": bool}
+
+``epoch`` is the epoch's sorted member list as maximal runs of consecutive ids (see
+:func:`encode_members`): a formation of ids 1..N that lost k members is at most k + 1
+pairs, whatever N. It is read strictly (:func:`decode_members`): sorted, disjoint,
+non-adjacent runs of ids in 0 … 2³² − 1 naming at most a bounded number of members, so
+that a short hostile body cannot expand into a huge list.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -35,6 +42,11 @@ FISHER_SIZE = 6
 """Length of a share's ``f``: a symmetric 3 × 3 information matrix (xx, yy, zz, xy, xz, yz)."""
 STATE_KEYS = MESSAGE_KEYS | {"epoch", "final"}
 """The fields of a ``state`` body (:meth:`StateMessage.to_body`)."""
+MAX_MEMBERS = 100_000
+"""Most member ids a body's ``epoch`` may name by default: the mesh's cap on the values
+of a body (``links.mesh.body.MAX_NODES``), which bounded the old list of ids too."""
+MAX_ID = (1 << 32) - 1
+"""Largest id (the mesh's sender field is 32 bits unsigned)."""
 
 
 @dataclass(frozen=True)
@@ -170,28 +182,78 @@ class StateMessage:
     def to_body(self) -> dict[str, Any]:
         """The JSON-ready body (the fields of :meth:`Message.to_body`, then epoch, final)."""
         body = self.message.to_body()
-        body["epoch"] = list(self.epoch)
+        body["epoch"] = encode_members(self.epoch)
         body["final"] = self.final
         return body
 
     @classmethod
     def from_body(
-        cls, sender: int, round: int, body: Mapping[str, Any], dim: int | None = None
+        cls,
+        sender: int,
+        round: int,
+        body: Mapping[str, Any],
+        dim: int | None = None,
+        max_members: int = MAX_MEMBERS,
     ) -> StateMessage:
-        """Validate a received ``state`` body (see :meth:`Message.from_body` for ``dim``).
+        """Validate a received ``state`` body (see :meth:`Message.from_body` for ``dim``;
+        ``max_members`` bounds the ids its ``epoch`` may name, e.g. the formation's size).
 
         Raises:
             ValueError: the body does not follow the schema.
         """
         if set(body) != STATE_KEYS:
             raise ValueError(f"state body keys {sorted(body)} != {sorted(STATE_KEYS)}")
-        epoch, final = body["epoch"], body["final"]
-        if not isinstance(epoch, list) or not epoch or not all(_is_int(m) for m in epoch):
-            raise ValueError("epoch must be a non-empty list of member ids")
+        epoch = decode_members(body["epoch"], max_members)
+        final = body["final"]
         if not isinstance(final, bool):
             raise ValueError("final must be a boolean")
         rest = {k: v for k, v in body.items() if k in MESSAGE_KEYS}
-        return cls(Message.from_body(sender, round, rest, dim), tuple(epoch), final)
+        return cls(Message.from_body(sender, round, rest, dim), epoch, final)
+
+
+def encode_members(members: Iterable[int]) -> list[list[int]]:
+    """A strictly increasing list of ids as its maximal runs ``[[first, last], ...]``.
+
+    Raises:
+        ValueError: not strictly increasing ids in 0 … :data:`MAX_ID`, or empty.
+    """
+    runs: list[list[int]] = []
+    for m in members:
+        if not _is_int(m) or not 0 <= m <= MAX_ID or (runs and m <= runs[-1][1]):
+            raise ValueError("an epoch's members must be strictly increasing ids")
+        if runs and m == runs[-1][1] + 1:
+            runs[-1][1] = m
+        else:
+            runs.append([m, m])
+    if not runs:
+        raise ValueError("an epoch has at least one member")
+    return runs
+
+
+def decode_members(value: Any, max_members: int = MAX_MEMBERS) -> tuple[int, ...]:
+    """The member ids of an ``epoch`` field (the inverse of :func:`encode_members`).
+
+    The runs are checked before anything is expanded: each a pair of ids ``first ≤
+    last``, sorted, disjoint and not adjacent (the one encoding of a member set), and
+    naming at most ``max_members`` ids in all.
+
+    Raises:
+        ValueError: the field is not such a list.
+    """
+    if not isinstance(value, list) or not value or len(value) > max_members:
+        raise ValueError(f"epoch must be a list of 1 to {max_members} [first, last] id runs")
+    total, last = 0, -2
+    for run in value:
+        if not (isinstance(run, list) and len(run) == 2 and all(_is_int(v) for v in run)):
+            raise ValueError("an epoch run must be a pair of ids [first, last]")
+        lo, hi = run
+        if not last + 2 <= lo <= hi <= MAX_ID:
+            raise ValueError("epoch runs must be sorted, disjoint, non-adjacent ids")
+        total += hi - lo + 1
+        if total > max_members:
+            raise ValueError(f"epoch names more than {max_members} members")
+        last = hi
+    return tuple(chain.from_iterable(range(lo, hi + 1) for lo, hi in value))
 
 
 def _proposal(best: Any, dim: int) -> ag.Proposal | None:

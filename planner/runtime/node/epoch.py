@@ -25,7 +25,7 @@ from links.mesh.bus import Bus
 from links.mesh.wire import Envelope
 from planner.assemble import Epoch
 from planner.core import dsspa, validation
-from planner.core.message import StateMessage
+from planner.core.message import StateMessage, decode_members
 from planner.errors import PlannerError
 from planner.plan.document import plan_digest
 from planner.runtime.node.membership import Membership, Verdict
@@ -230,7 +230,9 @@ class EpochRunner:
 
     def _state(self, env: Envelope, epoch: Epoch, book: RoundBook) -> Outcome | None:
         try:
-            sm = StateMessage.from_body(env.sender, env.round, self._unseal(env.body))
+            sm = StateMessage.from_body(
+                env.sender, env.round, self._unseal(env.body), max_members=self._formation
+            )
         except (ValueError, TypeError, KeyError):
             self.malformed += 1
             return None
@@ -269,12 +271,18 @@ class EpochRunner:
     def _unseal(self, body: dict[str, Any]) -> dict[str, Any]:
         """The body with its proposal's signature checked (against the member list the
         message names) and taken off; without identities, the body as it is."""
-        members = body.get("epoch")
-        if self.seals is None or not isinstance(members, list):
+        if self.seals is None:
             return body
-        if not all(type(m) is int for m in members):
-            return body
-        return self.seals.open(body, tuple(members))
+        try:
+            members = decode_members(body.get("epoch"), self._formation)
+        except ValueError:
+            return body  # the body's reader refuses it
+        return self.seals.open(body, members)
+
+    @property
+    def _formation(self) -> int:
+        """The formation's size: the most members a state message's epoch may name."""
+        return len(self.bus.config.members)
 
     def _lose_silent(self, epoch: Epoch, book: RoundBook) -> bool:
         """Drop the members lost by now (silent here, or reported lost by a majority);
