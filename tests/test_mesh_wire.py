@@ -321,3 +321,63 @@ def test_with_a_roster_only_the_senders_own_signature_is_accepted() -> None:
     assert rejected(bytes(tampered), spec) is Reason.FORGED
     # without a roster a signed message still reads (the signature is just carried)
     assert decode(sealed(2, 3), SPEC_KEYED).body == body
+
+
+def _random_body(rng: np.random.Generator, depth: int = 0) -> dict:
+    """A JSON-like tree of every kind of value a sender may put in a body."""
+
+    def value(d: int) -> object:
+        pick = int(rng.integers(0, 13 if d < 4 else 9))
+        scalars = [
+            None,
+            bool(rng.integers(2)),
+            int(rng.integers(-(10**12), 10**12)),
+            float(rng.normal() * 10.0 ** rng.integers(-300, 300)),
+            "uav ✈ \u00e9",
+            np.float64(rng.normal()),
+            np.int64(rng.integers(-5, 5)),
+            -0.0,
+            "",
+        ]
+        if pick < len(scalars):
+            return scalars[pick]
+        n = int(rng.integers(0, 5))
+        if pick == 9:
+            return [float(v) for v in rng.normal(size=n + 1)]  # a float array
+        if pick == 10:
+            return np.asarray(rng.normal(size=n + 1), dtype=np.float32)
+        if pick == 11:
+            return tuple(value(d + 1) for _ in range(n))
+        return {f"k{i}": value(d + 1) for i in range(n)}
+
+    return {"x": [float(v) for v in rng.normal(size=3)], **{f"f{i}": value(1) for i in range(6)}}
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_sender_s_envelope_is_what_every_receiver_decodes(seed: int) -> None:
+    """``seal`` builds its envelope's body in the encoding pass, not by decoding its own
+    bytes: it must be exactly (types included) what ``decode`` gives a receiver."""
+    body = _random_body(np.random.default_rng(seed))
+    env, payload = seal(mission="exp3", sender=2, kind="state", round=4, seq=9, body=body, key=KEY)
+    got = decode(payload, SPEC_KEYED)
+    assert json.dumps(env.body, sort_keys=True) == json.dumps(got.body, sort_keys=True)
+    assert env.body == got.body == decode_body(encode_body(body))
+
+    def types(v: object) -> object:
+        if isinstance(v, dict):
+            return {k: types(e) for k, e in v.items()}
+        if isinstance(v, list):
+            return [types(e) for e in v]
+        return type(v).__name__
+
+    assert types(env.body) == types(got.body)
+
+
+def test_a_body_the_receivers_would_refuse_is_refused_at_the_sender() -> None:
+    nested: object = []
+    for _ in range(MAX_DEPTH):
+        nested = [nested]
+    for body in ({"x": [1.0], "d": nested}, {"x": [1.0], "many": list(range(100_001))}):
+        with pytest.raises(WireError) as err:
+            seal(mission="exp3", sender=2, kind="state", round=4, seq=9, body=body)
+        assert err.value.reason is Reason.GARBAGE

@@ -56,14 +56,18 @@ def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     return out
 
 
+_FLOAT_TYPES = frozenset({float, np.float64, np.float32, np.float16})
+"""Element types of a float list recognised without ``isinstance`` (the common case)."""
+
+
 def _is_float_array(value: Any) -> bool:
     if isinstance(value, np.ndarray):
         return value.ndim == 1 and value.size > 0 and value.dtype.kind == "f"
-    return (
-        isinstance(value, list | tuple)
-        and len(value) > 0
-        and all(isinstance(v, float | np.floating) for v in value)
-    )
+    if not isinstance(value, list | tuple) or not value:
+        return False
+    if type(value[0]) in _FLOAT_TYPES and _FLOAT_TYPES.issuperset(map(type, value)):
+        return True
+    return all(isinstance(v, float | np.floating) for v in value)
 
 
 def encode_body(body: Mapping[str, Any]) -> bytes:
@@ -73,10 +77,26 @@ def encode_body(body: Mapping[str, Any]) -> bytes:
         WireError: ``bad_value`` for a non-finite number or a value JSON cannot hold,
             ``garbage`` for a reserved key or nesting deeper than :data:`MAX_DEPTH`.
     """
-    arrays: list[np.ndarray] = []
-    offset = 0
+    return encode_and_decode(body)[0]
 
-    def take(value: Any) -> dict[str, list[int]]:
+
+def encode_and_decode(body: Mapping[str, Any]) -> tuple[bytes, dict[str, Any]]:
+    """The wire form of ``body`` and what :func:`decode_body` makes of it (plain dicts,
+    lists, floats), built in the same pass instead of decoding the bytes again.
+
+    Raises:
+        WireError: as :func:`encode_body`.
+    """
+    arrays: list[np.ndarray] = []
+    offset = nodes = 0
+
+    def count(container: Any, depth: int) -> None:  # the receiver's limits (_resolve)
+        nonlocal nodes
+        nodes += len(container)
+        if depth >= MAX_DEPTH or nodes > MAX_NODES:
+            raise WireError(Reason.GARBAGE, f"body deeper than {MAX_DEPTH} or too large")
+
+    def take(value: Any) -> tuple[dict[str, list[int]], list[float]]:
         nonlocal offset
         arr = np.asarray(value, dtype=_F64)
         if not np.isfinite(arr).all():
@@ -84,36 +104,55 @@ def encode_body(body: Mapping[str, Any]) -> bytes:
         arrays.append(arr)
         ref = {REF: [offset, int(arr.size)]}
         offset += int(arr.size)
-        return ref
+        return ref, arr.tolist()
 
-    def convert(value: Any, depth: int) -> Any:
+    def convert(value: Any, depth: int) -> tuple[Any, Any]:
+        """(the skeleton's value, the receiver's value)."""
         if depth > MAX_DEPTH:
             raise WireError(Reason.GARBAGE, f"body nested deeper than {MAX_DEPTH}")
         if _is_float_array(value):
             return take(value)
         if isinstance(value, Mapping):
-            out = {}
+            count(value, depth)
+            skel, plain = {}, {}
             for k, v in value.items():
                 if not isinstance(k, str) or k.startswith("$"):
                     raise WireError(Reason.GARBAGE, f"body key {k!r} is not allowed")
-                out[k] = convert(v, depth + 1)
-            return out
+                skel[k], plain[str(k)] = convert(v, depth + 1)
+            return skel, plain
         if isinstance(value, list | tuple):
-            return [convert(v, depth + 1) for v in value]
+            count(value, depth)
+            pairs = [convert(v, depth + 1) for v in value]
+            return [a for a, _ in pairs], [b for _, b in pairs]
         if isinstance(value, np.integer):
-            return int(value)
+            return int(value), int(value)
         if isinstance(value, np.floating):
-            return float(value)
-        return value
+            return float(value), float(value)
+        return value, _scalar(value)
 
-    skeleton = convert(dict(body), 0)
+    skeleton, plain = convert(dict(body), 0)
     try:
         text = json.dumps(skeleton, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
     except (ValueError, TypeError) as exc:
         raise WireError(Reason.BAD_VALUE, f"body cannot be encoded: {exc}") from None
     raw = text.encode("ascii")
     block = np.concatenate(arrays).astype(_F64).tobytes() if arrays else b""
-    return _LEN.pack(len(raw)) + raw + block
+    return _LEN.pack(len(raw)) + raw + block, plain
+
+
+def _scalar(value: Any) -> Any:
+    """A JSON scalar as the receiver's parser returns it (subclasses lose their type)."""
+    if value is None or type(value) in (bool, int, float, str):
+        return value
+    if isinstance(value, bool):
+        return bool(value)
+    if isinstance(value, int):
+        return int(value)
+    if isinstance(value, float):
+        return float(value)
+    if isinstance(value, str):
+        return str(value)
+    return value  # JSON cannot hold it: json.dumps of the skeleton raises
 
 
 def decode_body(data: bytes | memoryview) -> dict[str, Any]:

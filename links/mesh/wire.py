@@ -47,7 +47,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from links.mesh.body import decode_body, encode_body
+from links.mesh.body import decode_body, encode_and_decode
 from links.mesh.errors import Reason, WireError
 from links.mesh.keys import MissionKeys, validate_mission
 
@@ -192,20 +192,19 @@ def seal(
             raise WireError(Reason.BAD_VALUE, f"x: {exc}") from None
         if not body_dict["x"]:
             raise WireError(Reason.BAD_VALUE, "x is empty")
+    encoded, decoded = encode_and_decode(body_dict)  # decoded: what receivers get
     payload = frame(
         mission=mission,
         sender=sender,
         kind=kind,
         round=round,
         seq=seq,
-        body=encode_body(body_dict),
+        body=encoded,
         key=key,
         epoch=epoch,
         identity=identity,
     )
     tag = payload[-TAG_BYTES:] if key is not None else None
-    end = len(payload) - (TAG_BYTES if tag else 0) - (SIGNATURE_BYTES if identity else 0)
-    decoded = decode_body(memoryview(payload)[HEADER.size : end])  # what receivers get
     env = Envelope(mission, sender, kind, round, seq, decoded, tag=tag, epoch=epoch, raw=payload)
     return env, payload
 

@@ -37,6 +37,12 @@ from links.mavlink.urls import LinkUrl, parse_url
 
 _M = dialect
 
+IDLE_WAIT_S = 0.05
+"""Longest wait for a message between two ticks. The wait ends as soon as a message
+arrives, so replies are not delayed by it; it only bounds the ticks of an idle mock (its
+streams, at 1–2 Hz by default, and its flight). A 5 ms wait made 19 idle mocks, the
+local demo's, take a fifth of this 2-core machine from the planner nodes beside them."""
+
 
 class MockVehicle:
     """A mock vehicle serving one listening URL.
@@ -166,7 +172,7 @@ class MockVehicle:
             for m in out:
                 with contextlib.suppress(OSError):  # the peer went away
                     conn.mav.send(m)
-            conn.select(0.005)
+            conn.select(IDLE_WAIT_S)
 
     @staticmethod
     def _hang_up(conn: Any, how: str) -> None:

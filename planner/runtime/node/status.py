@@ -15,6 +15,11 @@ from links.mesh.errors import MeshError
 from planner.runtime.node.timing import pause
 
 FINISHED_PHASES = ("committed", "uploading", "verified", "stopped")
+BEAT_PERIOD_S = 0.5
+"""Heartbeats at least this far apart unless the view they carry changed (six in the
+default 3 s peer timeout). Every member checks every member's heartbeat signature: at the
+0.25 s status period that was 72 Ed25519 checks a second per node at 19 UAVs, the
+largest part of what a formation on one 2-core machine computed besides its rounds."""
 """Phases of a node that has left its rounds."""
 HISTORY_ROUNDS = 256
 """Rounds of the current epoch a node keeps for a ground station that attaches late
@@ -142,19 +147,30 @@ class StatusPublisher:
         self.status = status
         self.period_s = period_s
         self._number = 0
+        self._beat_every = max(1, round(BEAT_PERIOD_S / period_s)) if period_s > 0 else 1
+        self._since_beat = 0
+        self._view: tuple[Any, ...] | None = None
 
     def send(self, bus: Bus, info: dict[str, Any] | None = None) -> None:
-        """One status message and one heartbeat (and the info answer, if given); mesh
-        errors are ignored.
+        """One status message (and the info answer, if given) and, when it is due, one
+        heartbeat; mesh errors are ignored.
 
         The heartbeat (kind ``beat``) goes to every member, not only the neighbours: it
-        is how the others know this node is alive, and which members it plans with.
+        is how the others know this node is alive, and which members it plans with. It
+        goes with the first status, with every status whose view (epoch, members, phase,
+        plan) changed, and otherwise every :data:`BEAT_PERIOD_S`.
         """
         body = self.status.body()
         self._number += 1
+        beat = self.beat()
+        view = (beat["epoch"], tuple(beat["members"]), beat["phase"], beat["plan_digest"])
+        self._since_beat += 1
+        due = view != self._view or self._since_beat >= self._beat_every
         with contextlib.suppress(MeshError):
             bus.publish("status", self._number, body)
-            bus.publish("beat", self._number, self.beat(), epoch=self.status.epoch)
+            if due:
+                bus.publish("beat", self._number, beat, epoch=self.status.epoch)
+                self._view, self._since_beat = view, 0
             if info is not None:
                 bus.set_info({**info, "status": body})
 
