@@ -151,12 +151,9 @@ def section_noise() -> None:
 
 def _onboard_sample(epoch: assemble.Epoch, sample: int = 40) -> tuple[float, dict[str, list[int]]]:
     """(median µs of one node's step, sizes in bytes) on a sample of nodes after three
-    rounds of the arrays (their neighbours' messages taken from the arrays). Sizes:
-    ``dsspa`` the JSON of its DSSPA message; ``body`` the JSON of its whole mesh ``state``
-    body (:class:`planner.core.message.StateMessage`: the message, the epoch's member runs
-    and ``final``), what the node counts as ``bytes_sent``; ``wire`` that body as the mesh
-    encodes it (skeleton and float64 block, :func:`links.mesh.body.encode_body`);
-    ``epoch`` the JSON of the member runs alone."""
+    rounds of the arrays. Sizes: ``dsspa`` its DSSPA message's JSON; ``body`` its mesh
+    ``state`` body's (``StateMessage``), its ``bytes_sent``; ``wire`` that body encoded
+    by the mesh (``encode_body``); ``epoch`` the member runs' JSON."""
     p, cfg, sch = epoch.problem, epoch.config, epoch.schedule
     fleet = Fleet(p, sch, cfg)
     alive = np.ones(len(sch.nodes), bool)

@@ -7,13 +7,15 @@ For each scenario (6, 9 and 19 UAVs by default) it runs ``parallax swarm``'s eng
 prints: time from all nodes joined to all plans committed, rounds to commit, messages and
 bytes each node sent per round, the whole run's wall time (process start-up, mission
 uploads and shutdown included), and whether every run's committed plan equals, bit for
-bit, the one ``parallax plan`` commits in process for the same flags (``same``). The
-machine is shared and noisy: read medians, not single runs.
+bit, the one ``parallax plan`` commits in process for the same flags (``same``), and the
+machine's 1-minute load average during the runs (``load``: the mean of its value at each
+run's end). The machine is shared and noisy: read medians, not single runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 from pathlib import Path
@@ -39,13 +41,13 @@ def main(argv: list[str] | None = None) -> int:
     print("per node per round: sent messages/bytes, received messages/bytes, decoded messages")
     print(
         f"{'scenario':<12} {'UAVs':>4} {'runs':>4} {'joined→committed s':>19} "
-        f"{'rounds':>6} {'sent':>10} {'received':>14} {'decoded':>7} {'wall s':>7} same"
+        f"{'rounds':>6} {'sent':>10} {'received':>14} {'decoded':>7} {'wall s':>7} same load"
     )
     failures = 0
     for name in args.scenarios:
         path = ROOT / "sitl_configs" / "scenarios" / f"{name}.toml"
         j2c, rounds, msgs, nbytes, walls, n = [], [], [], [], [], 0
-        rmsgs, rbytes, decoded, same = [], [], [], []
+        rmsgs, rbytes, decoded, same, loads = [], [], [], [], []
         expected = run_scenario(
             load_scenario(path), objective=args.objective, link_loss=args.link_loss, record=False
         ).result.x
@@ -57,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
                 show=lambda _line: None,
             )
             n = len(res.vehicles)
+            loads.append(os.getloadavg()[0])
             if not res.ok:
                 failures += 1
                 print(f"{name}: run failed: {res.message} ({res.workdir})", file=sys.stderr)
@@ -79,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{name:<12} {n:>4} {len(j2c):>4} {spread:>19} {med(rounds):>6.0f} "
             f"{sent:>10} {got:>14} {med(decoded):>7.1f} {med(walls):>7.1f} "
-            f"{'yes' if all(same) else 'NO'}"
+            f"{'yes' if all(same) else 'NO':<4} {statistics.mean(loads):.0f}"
         )
     return 1 if failures else 0
 
