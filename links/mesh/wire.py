@@ -6,7 +6,7 @@ Every message is ``header | body | tag``:
 field          bytes  meaning
 =============  =====  ==============================================================
 magic          2      ``b"PX"``
-version        1      :data:`WIRE_VERSION` (2)
+version        1      :data:`WIRE_VERSION` (3)
 kind           1      1 ``state``, 2 ``status``, 3 ``info``, 4 ``beat``
 flags          1      bit 0: a tag follows; bit 1: a signature follows the body
 (reserved)     1      0
@@ -47,11 +47,12 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from links.mesh.body import decode_body, encode_body
+from links.mesh.body import decode_body, encode_and_decode
 from links.mesh.errors import Reason, WireError
 from links.mesh.keys import MissionKeys, validate_mission
 
-WIRE_VERSION = 2
+WIRE_VERSION = 3
+"""3 since the `state` body names its epoch's members as runs of ids (2: as a list)."""
 MAGIC = b"PX"
 MAX_MESSAGE_BYTES = 64 * 1024
 """Default cap of a message: the state message of the 19-UAV scenarios is a few kB."""
@@ -191,20 +192,19 @@ def seal(
             raise WireError(Reason.BAD_VALUE, f"x: {exc}") from None
         if not body_dict["x"]:
             raise WireError(Reason.BAD_VALUE, "x is empty")
+    encoded, decoded = encode_and_decode(body_dict)  # decoded: what receivers get
     payload = frame(
         mission=mission,
         sender=sender,
         kind=kind,
         round=round,
         seq=seq,
-        body=encode_body(body_dict),
+        body=encoded,
         key=key,
         epoch=epoch,
         identity=identity,
     )
     tag = payload[-TAG_BYTES:] if key is not None else None
-    end = len(payload) - (TAG_BYTES if tag else 0) - (SIGNATURE_BYTES if identity else 0)
-    decoded = decode_body(memoryview(payload)[HEADER.size : end])  # what receivers get
     env = Envelope(mission, sender, kind, round, seq, decoded, tag=tag, epoch=epoch, raw=payload)
     return env, payload
 
