@@ -3,6 +3,7 @@ otherwise every BEAT_PERIOD_S (every member checks every member's heartbeat)."""
 
 from __future__ import annotations
 
+import itertools
 from typing import Any
 
 import pytest
@@ -46,7 +47,7 @@ def test_heartbeats_every_beat_period_and_at_once_when_the_view_changes() -> Non
     pub.send(bus)
     st.plan_digest = "abc"
     pub.send(bus)
-    assert _kinds(bus) == "SB" "SB" "S" "SB"
+    assert _kinds(bus) == "SBSBSSB"
     beats = [body for kind, _, body in bus.sent if kind == "beat"]
     assert [b["members"] for b in beats] == [[1, 2, 3], [1, 3], [1, 3]]
     assert beats[-1]["plan_digest"] == "abc"
@@ -61,5 +62,5 @@ def test_the_heartbeat_is_never_rarer_than_the_status_or_the_beat_period(
     for _ in range(4 * every):
         pub.send(bus)
     beats = [i for i, (kind, _, _) in enumerate(bus.sent) if kind == "beat"]
-    statuses_between = {b - a - 1 for a, b in zip(beats, beats[1:], strict=False)}
+    statuses_between = {b - a - 1 for a, b in itertools.pairwise(beats)}
     assert statuses_between == {every}  # statuses from one beat to the next, inclusive

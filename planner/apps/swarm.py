@@ -11,6 +11,7 @@ prints is here: the live lines go to ``show``, the summary is :func:`describe`.
 from __future__ import annotations
 
 import contextlib
+import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -37,6 +38,18 @@ NODE_GRACE_S = 10.0
 """How long the nodes, all told to stop at once, have to end before SIGKILL."""
 MOCK_GRACE_S = 5.0
 """The same for the mock vehicles (stopped after the nodes)."""
+OBSERVER_CLOSE_S = 10.0
+"""Longest wait for the demo's own Zenoh session to close (it is left to the exit then)."""
+
+
+def close_within(close: Callable[[], None], timeout_s: float, out: Report) -> None:
+    """Run ``close`` in a daemon thread and wait for it at most ``timeout_s``: a session
+    that does not close (seen once under heavy load) must not keep the demo from ending."""
+    t = threading.Thread(target=close, name="close-observer", daemon=True)
+    t.start()
+    t.join(timeout_s)
+    if t.is_alive():
+        out.note(f"the ground station's Zenoh session did not close within {timeout_s:g} s")
 
 
 class Report(Protocol):
@@ -106,11 +119,12 @@ def run_swarm(
         statuses = dict(obs.statuses)
         _linger(obs, options, seed_ep, out)
     finally:
-        if observer_bus is not None:
-            observer_bus.close()
+        # the children first, whatever the ground station's session does on closing
         codes = stop_all(nodes.values(), NODE_GRACE_S)  # all at once, one grace period
         exit_codes = dict(zip(nodes, codes, strict=True))
         stop_all(mocks.values(), MOCK_GRACE_S)
+        if observer_bus is not None:
+            close_within(observer_bus.close, OBSERVER_CLOSE_S, out)
     wall_s = time.monotonic() - t_start
     result = summarise(
         scenario, options, statuses, exit_codes, finished, run.workdir, run.state_dir, urls, wall_s
