@@ -26,9 +26,10 @@ from typing import Any
 from vtime import VirtualTimeLoop
 
 from links.mavlink.mock.autopilot import MockAutopilot
-from links.mavlink.mock.config import MockConfig
+from links.mavlink.mock.config import Faults, MockConfig, Persona
 from links.mavlink.mock.memory import ManualClock, MemoryVehicle
 from links.mesh.memory import MemoryNetwork
+from planner.core.frames import enu_to_geodetic
 from planner.runtime.node import Node, NodeOptions
 from planner.runtime.node.status import NodeStatus
 from planner.scenario import Scenario
@@ -192,3 +193,17 @@ class Formation:
     def plan(self, uid: int) -> dict[str, Any]:
         path = self.state_dir / f"{self.scenario.name}-uav{uid}-plan.json"
         return json.loads(path.read_text(encoding="utf-8"))
+
+
+def mock_at_home(uid: int, scenario: Scenario, **faults: object) -> MockConfig:
+    """A mock on the ground where the scenario starts the UAV (its home), at the origin's
+    altitude; odd ids fly the ArduPilot persona, even ids PX4; ``faults`` injected."""
+    lat, lon, _ = enu_to_geodetic(scenario.uav(uid).initial_enu_m, scenario.origin)
+    return MockConfig(
+        sysid=uid,
+        persona=Persona.ardupilot() if uid % 2 else Persona.px4(),
+        home_lat_deg=float(lat),
+        home_lon_deg=float(lon),
+        home_alt_m=scenario.origin.alt_m,
+        faults=Faults(**faults),  # type: ignore[arg-type]
+    )

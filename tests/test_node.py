@@ -15,18 +15,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from inprocess import Formation
+from inprocess import Formation, mock_at_home
 from pymavlink import mavutil
 
 from links.mavlink.items import deg_to_e7
-from links.mavlink.mock.config import Faults, MockConfig, Persona
 from links.mesh.body import encode_body
 from links.mesh.bus import MeshConfig
 from links.mesh.keys import MissionKeys
 from links.mesh.wire import MAX_MESSAGE_BYTES, WIRE_VERSION, frame
 from planner.assemble import Overrides, build_epoch, build_schedule
 from planner.core import dsspa
-from planner.core.frames import enu_to_geodetic
 from planner.core.message import StateMessage
 from planner.runtime.node import EXIT_FAILED, EXIT_OK
 from planner.runtime.simulate import SimulationResult, run_scenario, simulate
@@ -355,7 +353,7 @@ def test_a_stop_right_after_a_replan_stores_and_uploads_nothing(tmp_path):
     """SIGTERM (request_stop) as the survivors start the epoch without a killed member:
     no node stores a plan of either epoch, none uploads, all stop cleanly."""
     scenario = load_scenario(SCENARIOS / "altitude-exp1.toml")
-    vehicles = {uid: _mock(uid, scenario) for uid in scenario.uav_ids}
+    vehicles = {uid: mock_at_home(uid, scenario) for uid in scenario.uav_ids}
     victim = 3
     survivors = [i for i in scenario.uav_ids if i != victim]
 
@@ -402,30 +400,15 @@ def test_round_pacing_sets_the_round_rate_and_never_changes_the_plan(tmp_path):
         assert slow.committed_s - slow_joined <= rounds * period + 1e-9, uid
 
 
-def _mock(uid: int, scenario: Scenario, **faults: object) -> MockConfig:
-    """A mock on the ground where the scenario starts the UAV (its home), at the origin's
-    altitude; odd ids fly the ArduPilot persona, even ids PX4."""
-    lat, lon, _ = enu_to_geodetic(scenario.uav(uid).initial_enu_m, scenario.origin)
-    persona = Persona.ardupilot() if uid % 2 else Persona.px4()
-    return MockConfig(
-        sysid=uid,
-        persona=persona,
-        home_lat_deg=float(lat),
-        home_lon_deg=float(lon),
-        home_alt_m=scenario.origin.alt_m,
-        faults=Faults(**faults),  # type: ignore[arg-type]
-    )
-
-
 def test_every_node_uploads_its_own_slot_to_its_vehicle_and_verifies_it(tmp_path):
     """In process, with in-memory vehicles (real MAVLink frames): each mock ends up holding
     the three-item mission of its own slot of the committed plan, in the relative frame
     for ArduPilot and AMSL for PX4 (``altitude_frame = "auto"``: PX4 resets home when it
     arms); one vehicle that loses 30 % of its requests is retried until it verifies too."""
     scenario = load_scenario(SCENARIOS / "altitude-exp1.toml")
-    vehicles = {uid: _mock(uid, scenario) for uid in scenario.uav_ids}
+    vehicles = {uid: mock_at_home(uid, scenario) for uid in scenario.uav_ids}
     lossy = scenario.uav_ids[2]
-    vehicles[lossy] = _mock(lossy, scenario, lose_requests=0.3, seed=4)
+    vehicles[lossy] = mock_at_home(lossy, scenario, lose_requests=0.3, seed=4)
     form = Formation(scenario, tmp_path, vehicles=vehicles)
     form.run(until=lambda f: f.all_phase("verified", "failed"))
     assert all(form.status(i).verified for i in form.ids), {
@@ -455,8 +438,8 @@ def test_every_node_uploads_its_own_slot_to_its_vehicle_and_verifies_it(tmp_path
 def test_a_vehicle_that_refuses_the_mission_fails_its_node_alone(tmp_path):
     scenario = load_scenario(SCENARIOS / "altitude-exp1.toml")
     bad = scenario.uav_ids[0]
-    vehicles = {uid: _mock(uid, scenario) for uid in scenario.uav_ids}
-    vehicles[bad] = _mock(bad, scenario, nack=MAV.MAV_MISSION_NO_SPACE)
+    vehicles = {uid: mock_at_home(uid, scenario) for uid in scenario.uav_ids}
+    vehicles[bad] = mock_at_home(bad, scenario, nack=MAV.MAV_MISSION_NO_SPACE)
     form = Formation(scenario, tmp_path, vehicles=vehicles)
     form.run(until=lambda f: f.all_phase("verified", "failed"))
     st = form.status(bad)
@@ -475,7 +458,7 @@ def test_nodes_plan_from_their_vehicles_own_positions(tmp_path, caplog):
     scenario = load_scenario(SCENARIOS / "altitude-exp1.toml")
     shift = {uid: (40.0 * k, -25.0 * k, 0.0) for k, uid in enumerate(scenario.uav_ids)}
     vehicles = {
-        uid: dataclasses.replace(_mock(uid, scenario), start_enu_m=shift[uid])
+        uid: dataclasses.replace(mock_at_home(uid, scenario), start_enu_m=shift[uid])
         for uid in scenario.uav_ids
     }
     caplog.set_level("INFO", logger="parallax.node")

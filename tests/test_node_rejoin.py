@@ -10,33 +10,20 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from inprocess import Formation
+from inprocess import Formation, mock_at_home
 
-from links.mavlink.mock.config import MockConfig, Persona
 from planner.assemble import build_epoch
-from planner.core.frames import enu_to_geodetic
 from planner.runtime.node import EXIT_OK, membership
 from planner.runtime.node.restart import REJOIN_BUILD_S
 from planner.runtime.node.service import EXIT_CANNOT_REJOIN
 from planner.runtime.simulate import simulate
-from planner.scenario import Scenario, load_scenario
+from planner.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"
 SCENARIO = load_scenario(SCENARIOS / "altitude-exp1.toml")
 IDS = tuple(sorted(SCENARIO.uav_ids))
 KEY = bytes.fromhex("3c" * 32)
 AGAIN = IDS[2]
-
-
-def _mock(uid: int, scenario: Scenario) -> MockConfig:
-    lat, lon, _ = enu_to_geodetic(scenario.uav(uid).initial_enu_m, scenario.origin)
-    return MockConfig(
-        sysid=uid,
-        persona=Persona.ardupilot() if uid % 2 else Persona.px4(),
-        home_lat_deg=float(lat),
-        home_lon_deg=float(lon),
-        home_alt_m=scenario.origin.alt_m,
-    )
 
 
 def test_restarted_after_the_commit_it_resumes_and_nobody_replans(tmp_path):
@@ -63,7 +50,7 @@ def test_restarted_after_the_commit_it_resumes_and_nobody_replans(tmp_path):
 
 
 def test_killed_during_its_upload_it_uploads_again_and_verifies(tmp_path):
-    vehicles = {uid: _mock(uid, SCENARIO) for uid in IDS}
+    vehicles = {uid: mock_at_home(uid, SCENARIO) for uid in IDS}
     first = Formation(SCENARIO, tmp_path, vehicles=vehicles, key=KEY)
     first.run(until=lambda f: f.all_phase("verified", "failed"))
     assert first.exit_codes == dict.fromkeys(IDS, EXIT_OK)

@@ -8,31 +8,18 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from inprocess import Formation
+from inprocess import Formation, mock_at_home
 
-from links.mavlink.mock.config import MockConfig, Persona
-from planner.core.frames import enu_to_geodetic
 from planner.runtime.node import EXIT_OK
 from planner.scenario import Scenario, load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"
 
 
-def _mock(uid: int, scenario: Scenario) -> MockConfig:
-    lat, lon, _ = enu_to_geodetic(scenario.uav(uid).initial_enu_m, scenario.origin)
-    return MockConfig(
-        sysid=uid,
-        persona=Persona.ardupilot() if uid % 2 else Persona.px4(),
-        home_lat_deg=float(lat),
-        home_lon_deg=float(lon),
-        home_alt_m=scenario.origin.alt_m,
-    )
-
-
 def _committed_and_flying(tmp_path: Path) -> tuple[Scenario, Formation]:
     """Every node committed and verified; then each vehicle flies its mission a minute."""
     scenario = load_scenario(SCENARIOS / "altitude-exp1.toml")
-    vehicles = {uid: _mock(uid, scenario) for uid in scenario.uav_ids}
+    vehicles = {uid: mock_at_home(uid, scenario) for uid in scenario.uav_ids}
     form = Formation(scenario, tmp_path, vehicles=vehicles)
     form.run(until=lambda f: f.all_phase("verified", "failed"))
     assert form.exit_codes == dict.fromkeys(form.ids, EXIT_OK)
