@@ -3,7 +3,7 @@
 - :mod:`.options` — :class:`NodeOptions`, what a node is told besides the scenario;
 - :mod:`.service` — :class:`Node`: the asyncio service (task group, life, signals),
   with its parts :mod:`.restart` (starting again) and :mod:`.reporting` (log, systemd
-  status, info answer, refusal summaries);
+  status, info answer, refusal summaries), the attributes both read in :mod:`.parts`;
 - :mod:`.membership` — joining, lost and rejoining members, the epoch's number;
 - :mod:`.epoch` — one epoch of DSSPA rounds over the mesh (the round rules are
   :mod:`planner.runtime.rounds`', shared with the simulation); :mod:`.roundreport`

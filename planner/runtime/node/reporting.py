@@ -5,20 +5,15 @@ of :class:`~planner.runtime.node.service.Node`, kept apart to keep each file sma
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from planner.runtime.node.logs import listening_endpoints
+from planner.runtime.node.parts import NodeParts
 
 if TYPE_CHECKING:
     from links.mesh.bus import Bus
-    from planner.plan.document import Plan
     from planner.runtime.node.epoch import EpochRunner
-    from planner.runtime.node.options import NodeOptions
-    from planner.runtime.node.status import NodeStatus
     from planner.runtime.node.systemd import Notifier
-    from planner.runtime.node.vehicle import VehicleAdapter
-    from planner.scenario import Scenario
 
 log = logging.getLogger("parallax.node")
 
@@ -26,16 +21,10 @@ REJECT_LOG_PERIOD_S = 10.0
 """Least time between two log lines summarising refused messages."""
 
 
-class Reporting:
-    """The reporting half of the node (uses the node's attributes named below)."""
+class Reporting(NodeParts):
+    """The reporting half of the node: it uses the attributes of
+    :class:`.parts.NodeParts` and those named below."""
 
-    me: int
-    scenario: Scenario
-    options: NodeOptions
-    status: NodeStatus
-    bus: Bus | None
-    vehicle: VehicleAdapter | None
-    plan: Plan | None
     runner: EpochRunner | None
     localiser: Any  # .localiser.Localiser with [localisation]
     notifier: Notifier
@@ -44,7 +33,6 @@ class Reporting:
     _start_enu: list[float] | None
     _rejects_logged: dict[str, int]
     _rejects_logged_at: float
-    _clock: Callable[[], float]
 
     def _log_endpoints(self) -> None:
         """Where the node listens and whom it connects to (and, in a process of its own,

@@ -7,23 +7,15 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import logging
-from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from links.mesh.errors import MeshError
 from planner.errors import PlannerError
 from planner.plan.document import Plan, store_plan
 from planner.runtime.node import rejoin
 from planner.runtime.node.membership import JOIN_POLL_S, REJOINING, Membership
+from planner.runtime.node.parts import NodeParts
 from planner.runtime.node.timing import pause
-
-if TYPE_CHECKING:
-    from links.mesh.bus import Bus
-    from planner.runtime.node.options import NodeOptions
-    from planner.runtime.node.status import NodeStatus
-    from planner.runtime.node.vehicle import VehicleAdapter
-    from planner.scenario import Scenario
 
 log = logging.getLogger("parallax.node")
 
@@ -32,20 +24,13 @@ REJOIN_BUILD_S = 10.0
 node's heartbeat and build the new epoch (a loaded companion computer, 19 UAVs)."""
 
 
-class Restarts:
-    """The restart half of the node (uses the node's attributes named below)."""
+class Restarts(NodeParts):
+    """The restart half of the node: it uses the attributes of
+    :class:`.parts.NodeParts` and those named below."""
 
-    me: int
-    scenario: Scenario
-    options: NodeOptions
-    status: NodeStatus
-    bus: Bus | None
-    vehicle: VehicleAdapter | None
-    plan: Plan | None
     plan_path: Path | None
     membership: Membership
     _stop: asyncio.Event
-    _clock: Callable[[], float]
 
     async def _open_mesh(self) -> object:  # the node's
         raise NotImplementedError
