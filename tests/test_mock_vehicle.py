@@ -193,3 +193,19 @@ def test_flight_climbs_in_place_then_reaches_the_item_exactly() -> None:
     east, north, _ = to_enu(flight.here, home)
     # 0.01° of longitude at 35.36° S is 909 m on WGS-84 (908 m on a 6371 km sphere)
     assert (east, north) == pytest.approx((909.0, 998.6), abs=0.1)
+
+
+def test_mocks_on_port_zero_never_share_a_port():
+    """pymavlink's udpin sets SO_REUSEADDR, with which Linux hands two sockets the same
+    ephemeral port now and then (a CI demo had UAV 12's node upload to UAV 9's mock).
+    600 mocks bound at once, about 6 shared ports expected without the fix."""
+    from links.mavlink.mock.endpoint import MockVehicle
+
+    mocks = [MockVehicle("udpin:127.0.0.1:0", MockConfig(sysid=1)) for _ in range(600)]
+    try:
+        ports = [m.open().bound_url.port for m in mocks]
+    finally:
+        for m in mocks:
+            m.stop()
+    assert 0 not in ports
+    assert len(set(ports)) == len(ports)

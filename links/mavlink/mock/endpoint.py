@@ -44,6 +44,27 @@ streams, at 1–2 Hz by default, and its flight). A 5 ms wait made 19 idle mocks
 local demo's, take a fifth of this 2-core machine from the planner nodes beside them."""
 
 
+def _own_udp_port(conn: Any, host: str) -> None:
+    """Give pymavlink's ``udpin`` connection a port no other socket holds.
+
+    pymavlink sets ``SO_REUSEADDR`` before it binds, and on Linux two UDP sockets that
+    both set it can be given the same ephemeral port for port 0 (about 1 in 20 of 3000
+    binds here): two mock vehicles of one demo then share a port, and one node uploads
+    to the other's vehicle. A socket bound without the option gets a port of its own,
+    so for port 0 the mock swaps its socket for one bound that way.
+    """
+    own = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        own.bind((host, 0))
+    except OSError:
+        own.close()
+        raise
+    own.setblocking(False)  # Python's sockets are already not inherited by children
+    conn.port.close()
+    conn.port = own
+    conn.fd = own.fileno()
+
+
 class MockVehicle:
     """A mock vehicle serving one listening URL.
 
@@ -88,6 +109,8 @@ class MockVehicle:
                 source_system=self.config.sysid,
                 source_component=_M.MAV_COMP_ID_AUTOPILOT1,
             )
+            if self.listen_url.scheme == "udpin" and self.listen_url.port == 0:
+                _own_udp_port(self._conn, self.listen_url.host)
         except Exception as exc:  # OSError, or pyserial's SerialException
             raise MavlinkConnectionError(
                 f"mock vehicle cannot listen on {self.listen_url}: {exc}"
