@@ -6,16 +6,19 @@
 For each scenario (6, 9 and 19 UAVs by default) it runs ``parallax swarm``'s engine and
 prints: time from all nodes joined to all plans committed, rounds to commit, messages and
 bytes each node sent per round, the whole run's wall time (process start-up, mission
-uploads and shutdown included), and whether every run's committed plan equals, bit for
-bit, the one ``parallax plan`` commits in process for the same flags (``same``), and the
-machine's 1-minute load average during the runs (``load``: the mean of its value at each
-run's end). The machine is shared and noisy: read medians, not single runs.
+uploads and shutdown included), the CPU time of every process the run started (``CPU s``:
+its nodes and mock vehicles, start-up imports included; medians), whether every run's
+committed plan equals, bit for bit, the one ``parallax plan`` commits in process for the
+same flags (``same``), and the machine's 1-minute load average during the runs
+(``load``: the mean of its value at each run's end). The machine is shared and noisy:
+read medians, not single runs.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import sys
 from pathlib import Path
@@ -41,24 +44,27 @@ def main(argv: list[str] | None = None) -> int:
     print("per node per round: sent messages/bytes, received messages/bytes, decoded messages")
     print(
         f"{'scenario':<12} {'UAVs':>4} {'runs':>4} {'joined→committed s':>19} "
-        f"{'rounds':>6} {'sent':>10} {'received':>14} {'decoded':>7} {'wall s':>7} same load"
+        f"{'rounds':>6} {'sent':>10} {'received':>14} {'decoded':>7} {'wall s':>7} {'CPU s':>6} "
+        "same load"
     )
     failures = 0
     for name in args.scenarios:
         path = ROOT / "sitl_configs" / "scenarios" / f"{name}.toml"
         j2c, rounds, msgs, nbytes, walls, n = [], [], [], [], [], 0
-        rmsgs, rbytes, decoded, same, loads = [], [], [], [], []
+        rmsgs, rbytes, decoded, same, loads, cpus = [], [], [], [], [], []
         expected = run_scenario(
             load_scenario(path), objective=args.objective, link_loss=args.link_loss, record=False
         ).result.x
         assert expected is not None
         for _ in range(args.repeat):
+            before = _children_cpu_s()
             res = run_swarm(
                 path,
                 SwarmOptions(link_loss=args.link_loss, objective=args.objective),
                 show=lambda _line: None,
             )
             n = len(res.vehicles)
+            cpu = _children_cpu_s() - before
             loads.append(os.getloadavg()[0])
             if not res.ok:
                 failures += 1
@@ -69,6 +75,7 @@ def main(argv: list[str] | None = None) -> int:
             msgs.append(res.traffic["messages_per_node_per_round"])
             nbytes.append(res.traffic["bytes_per_node_per_round"])
             walls.append(res.timings["wall_s"])
+            cpus.append(cpu)
             rmsgs.append(res.traffic["received_messages_per_node_per_round"])
             rbytes.append(res.traffic["received_bytes_per_node_per_round"])
             decoded.append(res.traffic["decoded_messages_per_node_per_round"])
@@ -81,10 +88,16 @@ def main(argv: list[str] | None = None) -> int:
         got = f"{med(rmsgs):.1f}/{med(rbytes):.0f}"
         print(
             f"{name:<12} {n:>4} {len(j2c):>4} {spread:>19} {med(rounds):>6.0f} "
-            f"{sent:>10} {got:>14} {med(decoded):>7.1f} {med(walls):>7.1f} "
+            f"{sent:>10} {got:>14} {med(decoded):>7.1f} {med(walls):>7.1f} {med(cpus):>6.1f} "
             f"{'yes' if all(same) else 'NO':<4} {statistics.mean(loads):.0f}"
         )
     return 1 if failures else 0
+
+
+def _children_cpu_s() -> float:
+    """User + system CPU seconds of this process's children that have ended."""
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
 
 
 if __name__ == "__main__":
