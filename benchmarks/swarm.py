@@ -11,7 +11,7 @@ its nodes and mock vehicles, start-up imports included; medians), whether every 
 committed plan equals, bit for bit, the one ``parallax plan`` commits in process for the
 same flags (``same``), and the machine's 1-minute load average during the runs
 (``load``: the mean of its value at each run's end). The machine is shared and noisy:
-read medians, not single runs.
+read medians, not single runs (the run-by-run times are printed after the table).
 """
 
 from __future__ import annotations
@@ -48,6 +48,7 @@ def main(argv: list[str] | None = None) -> int:
         "same load"
     )
     failures = 0
+    per_run: list[str] = []
     for name in args.scenarios:
         path = ROOT / "sitl_configs" / "scenarios" / f"{name}.toml"
         j2c, rounds, msgs, nbytes, walls, n = [], [], [], [], [], 0
@@ -91,6 +92,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{sent:>10} {got:>14} {med(decoded):>7.1f} {med(walls):>7.1f} {med(cpus):>6.1f} "
             f"{'yes' if all(same) else 'NO':<4} {statistics.mean(loads):.0f}"
         )
+        per_run.append(f"{name}: {' '.join(f'{v:.2f}' for v in j2c)}")
+    print("joined→committed s, run by run:", *per_run, sep="\n  ")
     return 1 if failures else 0
 
 
