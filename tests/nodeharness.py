@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from links.mesh.zenoh_bus import ZenohBus, zenoh_config
-from links.ports import free_loopback_port
+from links.ports import free_loopback_ports
 from planner.apps.swarm import ChildProcess
 from planner.runtime.groundstation import Observer, observer_config
 from planner.scenario import Scenario, load_scenario
@@ -47,7 +47,8 @@ class NodeFormation:
         self.key = bytes.fromhex(key_hex) if key_hex else None
         self.procs: dict[int, ChildProcess] = {}
         self.cmds: dict[int, list[str]] = {}
-        self.ports = {uid: free_loopback_port() for uid in self.scenario.uav_ids}
+        ids = self.scenario.uav_ids
+        self.ports = dict(zip(ids, free_loopback_ports(len(ids)), strict=True))
         self.seed_id = min(self.scenario.uav_ids)
         self.seed_ep = f"tcp/127.0.0.1:{self.ports[self.seed_id]}"
         self.bus: ZenohBus | None = None

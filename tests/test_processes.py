@@ -75,3 +75,50 @@ def test_children_end_when_the_parent_is_killed(tmp_path):
     if alive:  # do not leave it behind, whatever the verdict
         os.kill(child, signal.SIGKILL)
     assert not alive, "the child outlived its SIGKILLed parent"
+
+
+def test_free_loopback_ports_are_all_different():
+    """Chosen one after another, each socket closed before the next, 19 ports for the
+    demo's nodes came back with a repeat in CI; chosen together they cannot."""
+    from links.ports import free_loopback_ports
+
+    ports = free_loopback_ports(2000)
+    assert len(set(ports)) == 2000 and all(1024 <= p <= 65535 for p in ports)
+
+
+def test_a_node_that_cannot_listen_stops_the_demo_at_once(tmp_path, monkeypatch):
+    """A node whose Zenoh port is taken ends before the formation joins; the demo says
+    which and stops, instead of letting the others wait out their join timeout."""
+    import socket
+
+    from links import ports as portlib
+    from planner.apps import swarm
+    from planner.apps.swarm import SwarmOptions, run_swarm
+
+    taken = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    taken.bind(("127.0.0.1", 0))
+    taken.listen()
+    busy = taken.getsockname()[1]
+
+    def with_one_taken(n: int) -> list[int]:
+        chosen = portlib.free_loopback_ports(n)
+        chosen[2] = busy  # UAV 3's
+        return chosen
+
+    monkeypatch.setattr(swarm, "free_loopback_ports", with_one_taken)
+    lines: list[str] = []
+    scenario = Path(__file__).resolve().parents[1] / "sitl_configs/scenarios/paper-exp1.toml"
+    try:
+        res = run_swarm(
+            scenario, SwarmOptions(timeout_s=600.0, workdir=tmp_path / "run"), show=lines.append
+        )
+    finally:
+        taken.close()
+    assert not res.ok
+    assert any(
+        "node 3 exited with code" in line and "before the formation joined" in line
+        for line in lines
+    ), lines
+    assert "Address already in use" in (tmp_path / "run" / "logs" / "node3.log").read_text()
+    # the others' join timeout is 300 s here: the demo did not wait for it
+    assert res.timings["wall_s"] < 150

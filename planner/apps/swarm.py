@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Protocol
 
-from links.ports import free_loopback_port
+from links.ports import free_loopback_ports
 from planner.apps import swarm_loop
 from planner.apps.processes import ChildProcess, stop_all
 from planner.apps.swarm_launch import (
@@ -99,7 +99,7 @@ def run_swarm(
     t_start = time.monotonic()
     try:
         urls = start_mocks(run, mocks, out)
-        ports = {uid: free_loopback_port() for uid in scenario.uav_ids}
+        ports = dict(zip(scenario.uav_ids, free_loopback_ports(len(scenario.uav_ids)), strict=True))
         seed_ep = f"tcp/127.0.0.1:{ports[min(scenario.uav_ids)]}"
         out.note(f"starting {len(scenario.uav_ids)} planner nodes (Zenoh seed {seed_ep})")
         start_nodes(run, urls, ports, nodes)
@@ -189,6 +189,8 @@ def _watch(
             if s.get("verified") is not None or s.get("phase") == "failed"
         }
         exited = {i for i, p in nodes.items() if p.popen.poll() is not None}
+        if joined_at is None and _ended_before_joining(nodes, exited - killed, out):
+            return True  # the others would wait for it until their join timeout
         return live <= finished | exited
 
     def tick(o: Observer) -> None:
@@ -222,6 +224,18 @@ def _watch(
     finished = obs.wait_until(done, options.timeout_s, every=0.5, show=tick)
     tick(obs)
     return finished
+
+
+def _ended_before_joining(nodes: dict[int, ChildProcess], exited: set[int], out: Report) -> bool:
+    """True (and said) if a node ended with an error before the formation joined: it
+    can never join (e.g. its Zenoh port was taken), so the demo stops at once."""
+    failed = sorted(i for i in exited if nodes[i].popen.returncode != 0)
+    for i in failed:
+        out.note(
+            f"node {i} exited with code {nodes[i].popen.returncode} before the formation "
+            f"joined (see {nodes[i].log_path}); stopping the demo"
+        )
+    return bool(failed)
 
 
 def describe(result: SwarmResult) -> str:
