@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import json
-from collections.abc import Awaitable, Callable, Iterable
+from collections.abc import Awaitable, Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -29,9 +29,11 @@ from links.mavlink.mock.autopilot import MockAutopilot
 from links.mavlink.mock.config import Faults, MockConfig, Persona
 from links.mavlink.mock.memory import ManualClock, MemoryVehicle
 from links.mesh.memory import MemoryNetwork
+from planner.assemble import Overrides, build_epoch
 from planner.core.frames import enu_to_geodetic
 from planner.runtime.node import Node, NodeOptions
 from planner.runtime.node.status import NodeStatus
+from planner.runtime.simulate import SimulationResult, simulate
 from planner.scenario import Scenario
 
 LIMIT_S = 3600.0
@@ -207,3 +209,24 @@ def mock_at_home(uid: int, scenario: Scenario, **faults: object) -> MockConfig:
         home_alt_m=scenario.origin.alt_m,
         faults=Faults(**faults),  # type: ignore[arg-type]
     )
+
+
+def epoch_run(
+    scenario: Scenario, members: Sequence[int], number: int, **overrides: Any
+) -> SimulationResult:
+    """What the in-process simulation does in the epoch of ``members``."""
+    epoch = build_epoch(scenario, members, number, Overrides(**overrides))
+    result = simulate(
+        epoch.problem, epoch.schedule, epoch.config, max_rounds=epoch.max_rounds, record=False
+    )
+    assert result.x is not None
+    return result
+
+
+def epoch_plan(
+    scenario: Scenario, members: Sequence[int], number: int, **overrides: Any
+) -> list[float]:
+    """What the in-process simulation commits for the epoch of ``members``."""
+    x = epoch_run(scenario, members, number, **overrides).x
+    assert x is not None
+    return [float(v) for v in x]

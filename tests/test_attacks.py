@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from inprocess import Formation
+from inprocess import Formation, epoch_plan
 
 from links.mesh.body import encode_body
 from links.mesh.bus import MeshConfig
@@ -32,7 +32,7 @@ from planner.assemble import build_epoch
 from planner.core import agreement as ag
 from planner.runtime.node import EXIT_OK
 from planner.runtime.rounds import FUTURE_WINDOW
-from planner.runtime.simulate import run_scenario, simulate
+from planner.runtime.simulate import run_scenario
 from planner.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"
@@ -155,13 +155,7 @@ def test_an_outsider_republishing_doctored_states_changes_nothing(tmp_path, clea
 
 
 def _without_victim() -> list[float]:
-    members = [i for i in IDS if i != VICTIM]
-    epoch = build_epoch(SCENARIO, members, 1)
-    result = simulate(
-        epoch.problem, epoch.schedule, epoch.config, max_rounds=epoch.max_rounds, record=False
-    )
-    assert result.x is not None
-    return [float(v) for v in result.x]
+    return epoch_plan(SCENARIO, [i for i in IDS if i != VICTIM], 1)
 
 
 def test_a_fake_liveliness_token_does_not_keep_a_killed_member_in(tmp_path):

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from inprocess import Formation, mock_at_home
+from inprocess import Formation, epoch_plan, epoch_run, mock_at_home
 from pymavlink import mavutil
 
 from links.mavlink.items import deg_to_e7
@@ -23,11 +23,11 @@ from links.mesh.body import encode_body
 from links.mesh.bus import MeshConfig
 from links.mesh.keys import MissionKeys
 from links.mesh.wire import MAX_MESSAGE_BYTES, WIRE_VERSION, frame
-from planner.assemble import Overrides, build_epoch, build_schedule
+from planner.assemble import build_epoch, build_schedule
 from planner.core import dsspa
 from planner.core.message import StateMessage
 from planner.runtime.node import EXIT_FAILED, EXIT_OK
-from planner.runtime.simulate import SimulationResult, run_scenario, simulate
+from planner.runtime.simulate import run_scenario
 from planner.scenario import Scenario, load_scenario, parse_scenario
 
 MAV = mavutil.mavlink
@@ -41,23 +41,6 @@ def _x(plan: dict) -> list[float]:
 
 def _as_floats(x: np.ndarray) -> list[float]:
     return [float(v) for v in x]
-
-
-def _epoch_run(scenario: Scenario, members, number: int, **overrides) -> SimulationResult:
-    """What the in-process simulation does in the epoch of ``members``."""
-    epoch = build_epoch(scenario, members, number, Overrides(**overrides))
-    result = simulate(
-        epoch.problem, epoch.schedule, epoch.config, max_rounds=epoch.max_rounds, record=False
-    )
-    assert result.x is not None
-    return result
-
-
-def _epoch_plan(scenario: Scenario, members, number: int, **overrides) -> list[float]:
-    """What the in-process simulation commits for the epoch of ``members``."""
-    x = _epoch_run(scenario, members, number, **overrides).x
-    assert x is not None
-    return _as_floats(x)
 
 
 @pytest.mark.parametrize(
@@ -104,7 +87,7 @@ def test_a_killed_node_is_replanned_around_and_the_survivors_plan_is_the_simulat
         scenario, tmp_path, peer_timeout_s=1.5, round_timeout_s=2.0, round_period_s=0.05, **flags
     )
     form.run(until=lambda f: f.all_phase("committed", ids=survivors), script=kill_mid_run)
-    expected = _epoch_run(scenario, survivors, 1, **flags)
+    expected = epoch_run(scenario, survivors, 1, **flags)
     for uid in survivors:
         plan = form.plan(uid)
         assert expected.x is not None and _x(plan) == _as_floats(expected.x), uid
@@ -139,7 +122,7 @@ def test_a_lost_cut_vertex_is_replanned_around_over_the_repaired_graph(tmp_path)
 
     form = Formation(scenario, tmp_path, peer_timeout_s=1.5, round_period_s=0.05)
     form.run(until=lambda f: f.all_phase("committed", ids=survivors), script=kill_mid_run)
-    expected = _epoch_plan(scenario, survivors, 1)
+    expected = epoch_plan(scenario, survivors, 1)
     for uid in survivors:
         assert _x(form.plan(uid)) == expected, uid
 
@@ -305,7 +288,7 @@ def test_a_member_nobody_hears_is_planned_without_and_told_so_by_the_majority(tm
         until=lambda f: f.all_phase("committed", ids=members) and f.all_phase("failed", ids=[6]),
         script=cut,
     )
-    expected = _epoch_run(scenario, members, 1)
+    expected = epoch_run(scenario, members, 1)
     assert expected.x is not None
     for uid in members:
         plan = form.plan(uid)

@@ -10,13 +10,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from inprocess import Formation, mock_at_home
+from inprocess import Formation, epoch_plan, mock_at_home
 
-from planner.assemble import build_epoch
 from planner.runtime.node import EXIT_OK, membership
 from planner.runtime.node.restart import REJOIN_BUILD_S
 from planner.runtime.node.service import EXIT_CANNOT_REJOIN
-from planner.runtime.simulate import simulate
 from planner.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "sitl_configs" / "scenarios"
@@ -100,14 +98,10 @@ def test_killed_while_the_formation_plans_it_rejoins_in_a_new_epoch(tmp_path):
     form.run(until=lambda f: len(restarted_at) == 2, script=restart)
     numbers = {form.status(i).epoch for i in IDS}
     assert len(numbers) == 1 and numbers.pop() >= 1  # one new epoch, numbered alike
-    epoch = build_epoch(SCENARIO, IDS, 1)  # the whole formation, as a fresh start plans it
-    expected = simulate(
-        epoch.problem, epoch.schedule, epoch.config, max_rounds=epoch.max_rounds, record=False
-    ).x
-    assert expected is not None
+    expected = epoch_plan(SCENARIO, IDS, 1)  # the whole formation, as a fresh start plans it
     for uid in IDS:
         plan = form.plan(uid)
-        assert plan["members"] == list(IDS) and plan["x"] == [float(v) for v in expected]
+        assert plan["members"] == list(IDS) and plan["x"] == expected
     st = form.status(AGAIN)
     assert st.error is None and st.joined_s is not None
     assert form.exit_codes == dict.fromkeys(IDS, EXIT_OK)
@@ -129,14 +123,10 @@ def test_not_taken_back_it_says_so_in_one_line_within_the_timeouts(tmp_path, mon
     waited = restarted_at[1] - restarted_at[0]  # peer + round timeout + the others' build
     assert waited < 1.5 + 2.0 + REJOIN_BUILD_S + 0.5
     assert not (form.state_dir / f"{SCENARIO.name}-uav{AGAIN}-plan.json").exists()
-    epoch = build_epoch(SCENARIO, survivors, 1)
-    expected = simulate(
-        epoch.problem, epoch.schedule, epoch.config, max_rounds=epoch.max_rounds, record=False
-    ).x
-    assert expected is not None
+    expected = epoch_plan(SCENARIO, survivors, 1)
     for uid in survivors:
         plan = form.plan(uid)
-        assert plan["members"] == survivors and plan["x"] == [float(v) for v in expected]
+        assert plan["members"] == survivors and plan["x"] == expected
         assert form.exit_codes[uid] == EXIT_OK
 
 
